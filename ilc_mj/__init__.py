@@ -1,0 +1,44 @@
+"""ilc_mj: a MuJoCo physics-backed benchmark suite for iterative learning control.
+
+    env = ilc_mj.load("srv02_rigid/sine")            # a dm_control Environment
+    spec = ilc_mj.load_task("srv02_rigid/sine")      # the validated task file
+"""
+
+from __future__ import annotations
+
+import os
+
+# Headless by default: no display is needed to simulate or log. A user who wants the
+# dm_control viewer sets MUJOCO_GL=glfw (or egl) before importing.
+os.environ.setdefault("MUJOCO_GL", "disable")
+
+from ilc_mj.config import TaskSpec, load_task, task_names  # noqa: E402
+from ilc_mj.errors import ConfigError, DivergenceError, IlcError, UnknownTaskError  # noqa: E402
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ConfigError", "DivergenceError", "IlcError", "TaskSpec", "UnknownTaskError",
+    "load", "load_task", "make", "task_names",
+]
+
+
+def make(spec: TaskSpec):
+    """Returns the environment of a validated task: the plant's dm_control Environment,
+    wrapped in the dead-zone when the task declares one."""
+    from ilc_mj.deadzone import DeadZoneWrapper
+    from ilc_mj.tracking import make_environment
+
+    env = make_environment(spec)
+    if spec.deadzone is not None:
+        env = DeadZoneWrapper(env, spec.deadzone)
+    return env
+
+
+def load(name: str, **overrides):
+    """Returns the environment of catalogue task ``name`` (``"srv02_rigid/sine"``).
+
+    ``overrides`` replace task-file keys before validation (dotted keys reach into
+    tables; ``disturbances=False`` / ``deadzone=False`` switch those off).
+    """
+    return make(load_task(name, **overrides))

@@ -1,0 +1,226 @@
+"""Command line: ``ilc-mj list | run``.
+
+``main(argv) -> int`` never lets a user error escape as a traceback: an
+:class:`~ilc_mj.errors.IlcError` (bad task file, unknown name, bad override) prints one
+line on stderr and returns 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ilc_mj.errors import ConfigError, IlcError
+
+
+class Progress:
+    """A one-line progress bar on stderr (silent when ``quiet`` or not a terminal)."""
+
+    def __init__(self, total: int, label: str, quiet: bool = False):
+        self.total, self.label = total, label
+        self.enabled = not quiet and sys.stderr.isatty()
+        self.done = 0
+
+    def update(self, n: int = 1, note: str = "") -> None:
+        self.done += n
+        if self.enabled:
+            width = 24
+            filled = int(width * self.done / max(self.total, 1))
+            sys.stderr.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] "
+                             f"{self.done}/{self.total} {note}")
+            if self.done >= self.total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def parse_set(items: Sequence[str]) -> dict[str, object]:
+    """Parses ``--set key=value`` items; values are TOML literals (``0.8``, ``true``,
+    ``"text"``), a bare word being a string."""
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ConfigError("--set", item, "expected key=value")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text
+        out[key.strip()] = value
+    return out
+
+
+def controller_overrides(controller: str, sets: dict[str, object]) -> dict[str, object]:
+    """Maps ``--set`` keys onto task keys: a plain key (``gamma``) is a gain of the chosen
+    controller; a dotted or top-level task key (``deadzone.b_r``, ``horizon_steps``) is
+    passed through."""
+    from ilc_mj.config import _TOP_KEYS
+
+    out = {}
+    for key, value in sets.items():
+        head = key.split(".")[0]
+        out[key if head in _TOP_KEYS else f"controllers.{controller}.{key}"] = value
+    return out
+
+
+def format_iteration_row(run, k: int) -> str:
+    """Returns the table row of iteration k (0-based) of a run."""
+    scale = run.display_scale()
+    max_e = run.max_error[k] * scale
+    rms_e = run.rms_error[k] * scale
+    tol = run.tolerance
+    ok = tol is not None and bool(np.all(run.max_error[k] <= tol))
+    mark = "*" if run.converged_at is not None and k + 1 >= run.converged_at else (
+        "<" if ok else "")
+    cells = " ".join(f"{v:12.4f}" for v in max_e) + " " + " ".join(f"{v:10.4f}" for v in rms_e)
+    umax = " ".join(f"{v:8.3f}" for v in run.max_input[k])
+    return f"{k + 1:4d} {cells} {umax}  {mark}"
+
+
+def format_iteration_table(run) -> str:
+    """Returns the per-iteration table: max |e| and RMS e (deg for angles), max |u|."""
+    units = ["deg" if a else "" for a in run.angular]
+    head = " ".join(f"{'max|e| ' + o[:5] + ('[' + u + ']' if u else ''):>12}"
+                    for o, u in zip(run.outputs, units, strict=True))
+    head += " " + " ".join(f"{'rms ' + o[:6]:>10}" for o in run.outputs)
+    head += " " + " ".join(f"{'max|u|':>8}" for _ in run.actuators)
+    lines = [f"iter {head}  conv"]
+    lines += [format_iteration_row(run, k) for k in range(run.iterations)]
+    conv = run.converged_at
+    tol = run.tolerance
+    tol_text = "" if tol is None else (
+        f" (tolerance {np.degrees(tol):.3g} deg)" if any(run.angular) else f" (tolerance {tol:.3g})")
+    lines.append(f"converged at iteration {conv}{tol_text}" if conv else f"not converged{tol_text}")
+    lines.append("* converged and stays so; < within tolerance")
+    return "\n".join(lines)
+
+
+def _cmd_list(args) -> int:
+    from ilc_mj.config import load_task, task_names
+
+    rows = []
+    for name in task_names():
+        spec = load_task(name)
+        rows.append((name, spec.plant, f"{spec.horizon_steps} × {spec.control_timestep:g} s "
+                     f"= {spec.duration:g} s", spec.thesis, ", ".join(spec.controllers) or "-"))
+    widths = [max(len(r[i]) for r in rows + [("task", "plant", "horizon", "thesis", "controllers")])
+              for i in range(5)]
+    header = ("task", "plant", "horizon", "thesis", "controllers")
+    for row in [header, *rows]:
+        print("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
+    return 0
+
+
+def _open_loop_run(spec, quiet: bool) -> int:
+    import ilc_mj
+
+    env = ilc_mj.make(spec)
+    names = tuple(env.physics.named.data.ctrl.axes.row.names)
+    signals = [spec.open_loop[a] for a in names]
+    time_step = env.reset()
+    ys, us = [], []
+    while not time_step.last():
+        t = float(time_step.observation["time"][0])
+        action = np.array([float(s.evaluate(t)) for s in signals])
+        ys.append(time_step.observation["output"].copy())
+        us.append(action)
+        time_step = env.step(action)
+        if not np.all(np.isfinite(time_step.observation["output"])):
+            raise IlcError(f"{spec.name}: simulation diverged at t = {t:.3f} s")
+    y = np.asarray(ys)
+    final = time_step.observation
+    print(f"{spec.name}: one open-loop trial, {len(ys)} steps of {spec.control_timestep:g} s "
+          f"({spec.duration:g} s)")
+    for c, name in enumerate(spec.outputs):
+        scale = 180.0 / np.pi if spec.angular[c] else 1.0
+        unit = "deg" if spec.angular[c] else ""
+        print(f"  {name:<14} final {final['output'][c] * scale:10.4f} {unit:3}  "
+              f"min {y[:, c].min() * scale:10.4f}  max {y[:, c].max() * scale:10.4f}  "
+              f"final rate {final['output_rate'][c] * scale:10.4f} {unit}/s")
+    for a, name in enumerate(names):
+        print(f"  {name:<14} input min {np.min(np.asarray(us)[:, a]):8.3f}  max "
+              f"{np.max(np.asarray(us)[:, a]):8.3f}")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from ilc_mj.config import load_task
+
+    sets = parse_set(args.set or [])
+    if args.controller is None:
+        spec = load_task(args.task, **sets)
+        return _open_loop_run(spec, args.quiet)
+    spec = load_task(args.task, **controller_overrides(args.controller, sets))
+    if args.controller not in spec.controllers:
+        import difflib
+
+        close = difflib.get_close_matches(args.controller, spec.controllers, n=3)
+        raise ConfigError(spec.source, "controllers",
+                          f"no controller {args.controller!r} (configured: "
+                          f"{', '.join(spec.controllers) or 'none'}"
+                          + (f"; closest: {', '.join(close)}" if close else "") + ")")
+    from ilc_mj.runner import run_controller
+
+    iterations = args.iterations or spec.controllers[args.controller].iterations
+    bar = Progress(iterations, f"{spec.name} {args.controller}", args.quiet)
+    run = run_controller(spec, args.controller, iterations,
+                         on_trial=lambda r: bar.update(note=f"max|e| {_last_max(r)}"))
+    if not args.quiet:
+        print(f"{spec.name} · {args.controller} ({run.law}) · {run.iterations} iterations")
+    print(format_iteration_table(run))
+    if run.status != "complete":
+        print(f"status: {run.status}: {run.message}")
+    out = Path(args.out) if args.out else Path("results") / "runs"
+    path = run.save(out)
+    if not args.quiet:
+        print(f"saved {path} and {path.with_suffix('.npz').name}")
+    return 0 if run.status == "complete" else (130 if run.status == "interrupted" else 1)
+
+
+def _last_max(run) -> str:
+    scale = run.display_scale()
+    return " ".join(f"{v:.3g}" for v in run.max_error[-1] * scale)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ilc-mj", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p_list = sub.add_parser("list", help="list the task catalogue")
+    p_list.set_defaults(func=_cmd_list)
+
+    p_run = sub.add_parser("run", help="run one task: open loop, or K trials of a controller")
+    p_run.add_argument("task", help="catalogue name (srv02_rigid/sine) or a .toml path")
+    p_run.add_argument("--controller", "-c", help="a controller configured in the task file")
+    p_run.add_argument("--iterations", "-k", type=int, help="number of trials (default: task's)")
+    p_run.add_argument("--set", action="append", metavar="KEY=VALUE",
+                       help="override a gain (gamma=0.5) or a task key (deadzone.b_r=0.3)")
+    p_run.add_argument("--out", help="directory for the saved run (default results/runs)")
+    p_run.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    p_run.set_defaults(func=_cmd_run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Runs the CLI; returns the exit code (2 for a user error, printed in one line)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "iterations", None) is not None and args.iterations < 1:
+        print("ilc-mj: error: --iterations must be >= 1", file=sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except IlcError as err:
+        print(f"ilc-mj: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ilc-mj: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

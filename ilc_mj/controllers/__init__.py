@@ -1,0 +1,48 @@
+"""Controllers: ILC policies and the registry that task files name them by (``law``).
+
+A law registers its frozen gains dataclass and its policy class here; adding a law
+touches its own module and one line below.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from ilc_mj.controllers.base import ILCPolicy
+from ilc_mj.controllers.classic import (
+    AdaptiveGains,
+    AdaptivePolicy,
+    PDGains,
+    PDTypePolicy,
+    PGains,
+    PTypePolicy,
+)
+
+
+@dataclass(frozen=True)
+class Law:
+    """A registered learning law: its gains schema, policy class and a one-line summary."""
+
+    gains: type
+    policy: type
+    summary: str
+
+
+LAWS: dict[str, Law] = {
+    "p": Law(PGains, PTypePolicy, "P-type ILC, eq. 2.4"),
+    "pd": Law(PDGains, PDTypePolicy, "PD-type (Arimoto) ILC, eq. 3.29"),
+    "adaptive": Law(AdaptiveGains, AdaptivePolicy, "adaptive-type ILC, eqs. 3.45-3.49"),
+}
+
+
+def make_policy(controller, env, horizon: int | None = None) -> ILCPolicy:
+    """Returns a fresh policy for a ``ControllerSpec`` on ``env``.
+
+    ``horizon`` defaults to the task's N (``env.task.spec.horizon_steps``).
+    """
+    if horizon is None:
+        horizon = env.task.spec.horizon_steps
+    law = LAWS[controller.law]
+    return law.policy(controller.gains, horizon, env.action_spec())
+
+
+__all__ = ["LAWS", "ILCPolicy", "Law", "make_policy"]

@@ -1,0 +1,79 @@
+"""Actuator dead-zone (thesis §3.2.2, eq. 3.61; SPEC §3), its inverses, and the wrapper
+that injects it between a policy and the physics.
+
+Sign convention (one for all three functions): b_l ≤ 0 ≤ b_r, slopes m_l, m_r > 0,
+
+    DZ(v) = m_r (v − b_r)   for v ≥ b_r
+          = 0               for b_l < v < b_r
+          = m_l (v − b_l)   for v ≤ b_l.
+
+All functions are pure and broadcast over arrays; v and u are in actuator units (V).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from dm_control.rl import control
+
+from ilc_mj.config import DeadZoneSpec
+
+
+def deadzone(v, b_r: float, b_l: float, m_r: float, m_l: float) -> np.ndarray:
+    """Returns DZ(v): the actuator's output for the command v."""
+    v = np.asarray(v, dtype=float)
+    return np.where(v >= b_r, m_r * (v - b_r), np.where(v <= b_l, m_l * (v - b_l), 0.0))
+
+
+def deadzone_inverse(u, b_r: float, b_l: float, m_r: float, m_l: float) -> np.ndarray:
+    """Returns the exact right inverse v with DZ(v) = u (v = 0 for u = 0)."""
+    u = np.asarray(u, dtype=float)
+    return np.where(u > 0, u / m_r + b_r, np.where(u < 0, u / m_l + b_l, 0.0))
+
+
+def smooth_weights(u, eps0: float) -> tuple[np.ndarray, np.ndarray]:
+    """Returns (φ_r, φ_l) of eq. 3.64: φ_r = e^{u/ε₀}/(e^{u/ε₀} + e^{−u/ε₀}), φ_l = 1 − φ_r."""
+    phi_r = 0.5 * (1.0 + np.tanh(np.asarray(u, dtype=float) / eps0))  # same value, no overflow
+    return phi_r, 1.0 - phi_r
+
+
+def smooth_inverse(u, xi_hat, eps0: float) -> np.ndarray:
+    """Returns the smooth inverse v of eq. 3.63 for the desired actuator output u.
+
+    ``xi_hat`` = [m̂_r, m̂_r·b̂_r, m̂_l, m̂_l·b̂_l] (eq. 3.71):
+    v = φ_r (u + m̂_r b̂_r)/m̂_r + φ_l (u + m̂_l b̂_l)/m̂_l. As ε₀ → 0 with exact
+    estimates it tends to :func:`deadzone_inverse`.
+    """
+    m_r, mrbr, m_l, mlbl = (float(x) for x in xi_hat)
+    phi_r, phi_l = smooth_weights(u, eps0)
+    u = np.asarray(u, dtype=float)
+    return phi_r * (u + mrbr) / m_r + phi_l * (u + mlbl) / m_l
+
+
+class DeadZoneWrapper:
+    """Wraps a dm_control environment so that the named action channels pass DZ(·).
+
+    The wrapper is stateless: nothing carries across steps or episodes. Every other
+    attribute (``physics``, ``task``, specs) is the wrapped environment's.
+    """
+
+    def __init__(self, env: control.Environment, spec: DeadZoneSpec):
+        self._env = env
+        self.deadzone_spec = spec
+        names = list(env.physics.named.data.ctrl.axes.row.names)
+        self._channels = np.array([names.index(a) for a in spec.actuators], dtype=int)
+
+    def apply(self, action) -> np.ndarray:
+        """Returns the action after the dead-zone (what reaches the actuators)."""
+        out = np.array(action, dtype=float, copy=True)
+        s = self.deadzone_spec
+        out[self._channels] = deadzone(out[self._channels], s.b_r, s.b_l, s.m_r, s.m_l)
+        return out
+
+    def step(self, action):
+        return self._env.step(self.apply(action))
+
+    def reset(self):
+        return self._env.reset()
+
+    def __getattr__(self, name):
+        return getattr(self._env, name)

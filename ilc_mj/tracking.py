@@ -1,0 +1,148 @@
+"""The tracking task every plant shares, and the environment factory.
+
+Sign and timing convention (the one place it is applied):
+
+* ``e = y_d − y`` for every output channel, ``ė = ẏ_d − ẏ``.
+* Sample k belongs to time t_k = k·Δ. The observation at t_k is what the policy sees
+  when it chooses u_k; u_k is held over [t_k, t_k + Δ). A trial is N control steps, so a
+  recorded trial has N samples t_0 … t_{N−1}.
+* Disturbances that depend on time are evaluated at t_k and held over the step.
+
+Unlike dm_control's own suite, whose tasks draw random initial states, every ILC trial
+starts from the same state: ``initialize_episode`` sets it deterministically (the plant's
+``initial_state``), and MuJoCo's reset clears the warm-start, so three resets give a
+bitwise-identical full physics state. ``self.random`` is never used.
+"""
+
+from __future__ import annotations
+
+import collections
+
+import mujoco
+import numpy as np
+from dm_control.mujoco import wrapper
+from dm_control.rl import control
+from dm_control.suite import base
+
+from ilc_mj.config import TaskSpec, plant_module
+
+
+class TrackingTask(base.Task):
+    """Track ``spec.reference`` on the plant's output channels over a fixed horizon.
+
+    Observations (all float arrays): ``time`` (1,), ``reference`` y_d, ``reference_rate``
+    ẏ_d, ``reference_accel`` ÿ_d, ``output`` y (as measured: encoder quantisation
+    applies), ``output_rate`` ẏ, ``error`` e, ``error_rate`` ė (each (n_outputs,), in the
+    output units) plus the plant's own state entries. Reward: mean over channels of
+    exp(−(e/tol)²), in [0, 1].
+    """
+
+    def __init__(self, spec: TaskSpec, random=None):
+        super().__init__(random=random)
+        self._spec = spec
+        self._module = plant_module(spec.plant)
+        self._inputs = [(d.target, d.signals["signal"]) for d in spec.disturbances
+                        if d.type == "input"]
+        self._forces = [d for d in spec.disturbances if d.type == "force"]
+        counts = spec.sensing.encoder_counts
+        self._quantum = None if counts is None else 2.0 * np.pi / counts
+
+    @property
+    def spec(self) -> TaskSpec:
+        """Returns the task's validated spec."""
+        return self._spec
+
+    def initialize_episode(self, physics):
+        qpos, qvel, act = self._module.initial_state(physics, self._spec)
+        physics.data.qpos[:] = qpos
+        physics.data.qvel[:] = qvel
+        if physics.model.na:
+            physics.data.act[:] = act
+        physics.data.ctrl[:] = 0.0
+        physics.data.xfrc_applied[:] = 0.0
+        super().initialize_episode(physics)
+
+    def before_step(self, action, physics):
+        super().before_step(action, physics)
+        t = physics.data.time
+        for actuator, signal in self._inputs:
+            physics.named.data.ctrl[actuator] += float(signal.evaluate(t))
+        for dist in self._forces:
+            body = physics.model.name2id(dist.target, "body")
+            for k, axis in enumerate("xyz"):
+                if axis in dist.signals:
+                    physics.data.xfrc_applied[body, k] = float(dist.signals[axis].evaluate(t))
+
+    def reference(self, t: float, order: int = 0) -> np.ndarray:
+        """Returns y_d (order 0), ẏ_d or ÿ_d at time t, shape (n_outputs,)."""
+        return np.array([self._spec.reference[ch].evaluate(t, order) for ch in self._spec.outputs])
+
+    def measured_output(self, physics) -> np.ndarray:
+        """Returns y as the sensors report it (encoder quantisation applied)."""
+        y = np.asarray(physics.outputs(), dtype=float)
+        if self._quantum is not None:
+            angular = np.asarray(self._spec.angular)
+            y = np.where(angular, np.round(y / self._quantum) * self._quantum, y)
+        return y
+
+    def get_observation(self, physics):
+        t = physics.data.time
+        y_d, yd_dot, yd_ddot = (self.reference(t, k) for k in range(3))
+        y = self.measured_output(physics)
+        y_dot = np.asarray(physics.output_rates(), dtype=float)
+        obs = collections.OrderedDict()
+        obs["time"] = np.array([t])
+        obs["reference"] = y_d
+        obs["reference_rate"] = yd_dot
+        obs["reference_accel"] = yd_ddot
+        obs["output"] = y
+        obs["output_rate"] = y_dot
+        obs["error"] = y_d - y
+        obs["error_rate"] = yd_dot - y_dot
+        obs.update(physics.state_observation())
+        return obs
+
+    def get_reward(self, physics):
+        e = self.reference(physics.data.time) - self.measured_output(physics)
+        return float(np.mean(np.exp(-((e / self._spec.tolerance) ** 2))))
+
+
+def apply_model_disturbances(model: mujoco.MjModel, spec: TaskSpec) -> None:
+    """Applies the task's model-level disturbances (payload, weaker actuator) in place."""
+    for dist in spec.disturbances:
+        if dist.type == "payload":
+            body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, dist.target)
+            model.body_mass[body] += dist.value
+        elif dist.type == "actuator_gain":
+            act = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, dist.target)
+            model.actuator_gainprm[act, 0] *= dist.value
+            model.actuator_biasprm[act, :] *= dist.value
+
+
+def substeps(physics_timestep: float, control_timestep: float, where: str) -> int:
+    """Returns the number of physics steps per control step; they must divide exactly."""
+    from ilc_mj.errors import ConfigError
+
+    n = round(control_timestep / physics_timestep)
+    if n < 1 or abs(n * physics_timestep - control_timestep) > 1e-9 * control_timestep:
+        raise ConfigError(where, "control_timestep",
+                          f"{control_timestep!r} s is not a multiple of the model timestep "
+                          f"{physics_timestep!r} s")
+    return n
+
+
+def make_environment(spec: TaskSpec) -> control.Environment:
+    """Builds the dm_control environment of a task (no wrappers).
+
+    The episode is exactly ``spec.horizon_steps`` control steps: dm_control ends an
+    episode when its step count reaches time_limit / Δ, so the limit is set to
+    (N − ½)·Δ, which rounds to N steps whatever the float error in N·Δ.
+    """
+    module = plant_module(spec.plant)
+    model = module.build_model(spec.model)
+    apply_model_disturbances(model, spec)
+    physics = module.Physics.from_model(wrapper.MjModel(model))
+    n_sub = substeps(physics.model.opt.timestep, spec.control_timestep, spec.source)
+    dt = n_sub * physics.model.opt.timestep
+    return control.Environment(physics, TrackingTask(spec), n_sub_steps=n_sub,
+                               time_limit=(spec.horizon_steps - 0.5) * dt)
