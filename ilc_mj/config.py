@@ -22,7 +22,11 @@ Top-level keys (see any file in ``tasks/`` for a worked example):
                      without a controller (zero if left out)
 ``[deadzone]``       the actuator dead-zone of SPEC §3 (``enabled = false`` switches it off)
 ``[[disturbances]]`` repetitive disturbances (types in :class:`DisturbanceSpec`)
-``[controllers.<name>]`` ``law`` + gains; ``iterations``; ``[controllers.<name>.expect]``
+``[controllers.<name>]`` ``law`` + gains; ``iterations``; ``tolerance``; ``table`` (the
+                     thesis table the controller's row belongs to); ``baseline = true``
+                     for a learning-off baseline; ``[controllers.<name>.thesis]`` the
+                     thesis' reported numbers (shown beside ours in reports);
+                     ``[controllers.<name>.expect]`` what the regression tests pin
 """
 
 from __future__ import annotations
@@ -115,6 +119,9 @@ class ControllerSpec:
     iterations: int
     tolerance: float
     expect: Expectation | None
+    table: str = ""
+    thesis: Mapping[str, Any] = field(default_factory=dict)
+    baseline: bool = False
 
 
 @dataclass(frozen=True)
@@ -151,7 +158,8 @@ _TOP_KEYS = {
     "tolerance", "tolerance_deg", "model", "sensing", "reference", "open_loop", "deadzone",
     "disturbances", "controllers",
 }
-_CONTROLLER_KEYS = {"law", "iterations", "expect", "tolerance", "tolerance_deg"}
+_CONTROLLER_KEYS = {"law", "iterations", "expect", "tolerance", "tolerance_deg", "table",
+                    "thesis", "baseline"}
 
 
 def _tolerance(table: Mapping, where: str, prefix: str, angular: bool,
@@ -248,8 +256,20 @@ def _controllers(table: Any, where: str, angular: bool, task_tolerance: float) -
                     exp["tolerance"] = _tolerance(exp, where, f"{prefix}.expect.", angular, None)
                     del exp["tolerance_deg"]
             expect = from_table(Expectation, exp, where, f"{prefix}.expect")
+        table_name = raw.get("table", "")
+        if not isinstance(table_name, str):
+            raise ConfigError(where, f"{prefix}.table", f"must be a string, got {table_name!r}")
+        thesis = raw.get("thesis", {})
+        if not isinstance(thesis, Mapping) or not all(
+                isinstance(v, str | int | float) and not isinstance(v, bool) for v in thesis.values()):
+            raise ConfigError(where, f"{prefix}.thesis",
+                              f"must be a table of numbers and strings, got {thesis!r}")
+        baseline = raw.get("baseline", False)
+        if not isinstance(baseline, bool):
+            raise ConfigError(where, f"{prefix}.baseline", f"must be true or false, got {baseline!r}")
         out[name] = ControllerSpec(name=name, law=law, gains=gains, iterations=iterations,
-                                   tolerance=tolerance, expect=expect)
+                                   tolerance=tolerance, expect=expect, table=table_name,
+                                   thesis=MappingProxyType(dict(thesis)), baseline=baseline)
     return out
 
 

@@ -35,13 +35,24 @@ class TrackingPhysics(dm_mujoco.Physics):
         """Returns a named sensor's reading (a copy)."""
         return np.array(self.named.data.sensordata[name], dtype=float)
 
+    def sensor_index(self, names: tuple[str, ...]) -> np.ndarray:
+        """Returns the sensordata addresses of scalar sensors (cached: named indexing is
+        slow on the per-step path)."""
+        cache = self.__dict__.setdefault("_sensor_index_cache", {})
+        if names not in cache:
+            model = self.model.ptr
+            cache[names] = np.array(
+                [model.sensor_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, n)]
+                 for n in names], dtype=int)
+        return cache[names]
+
     def outputs(self) -> np.ndarray:
         """Returns the true tracked outputs y, shape (n_outputs,)."""
-        return np.array([self.named.data.sensordata[s][0] for s in self.OUTPUT_SENSORS])
+        return self.data.sensordata[self.sensor_index(self.OUTPUT_SENSORS)]
 
     def output_rates(self) -> np.ndarray:
         """Returns ẏ, shape (n_outputs,)."""
-        return np.array([self.named.data.sensordata[s][0] for s in self.RATE_SENSORS])
+        return self.data.sensordata[self.sensor_index(self.RATE_SENSORS)]
 
     def state_observation(self) -> dict[str, np.ndarray]:
         """Returns the plant's state entries of the observation."""

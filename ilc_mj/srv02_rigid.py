@@ -57,8 +57,8 @@ class Physics(TrackingPhysics):
         return float(self.named.data.ctrl["servo_voltage"])
 
     def state_observation(self) -> dict[str, np.ndarray]:
-        return {"servo_angle": np.array([self.servo_angle()]),
-                "servo_velocity": np.array([self.servo_velocity()])}
+        y = self.outputs()
+        return {"servo_angle": y.copy(), "servo_velocity": self.output_rates()}
 
 
 def initial_state(physics: Physics, spec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

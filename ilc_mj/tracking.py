@@ -46,6 +46,8 @@ class TrackingTask(base.Task):
         self._forces = [d for d in spec.disturbances if d.type == "force"]
         counts = spec.sensing.encoder_counts
         self._quantum = None if counts is None else 2.0 * np.pi / counts
+        self._cache_time: float | None = None
+        self._cache: tuple = ()
 
     @property
     def spec(self) -> TaskSpec:
@@ -60,6 +62,7 @@ class TrackingTask(base.Task):
             physics.data.act[:] = act
         physics.data.ctrl[:] = 0.0
         physics.data.xfrc_applied[:] = 0.0
+        self._cache_time = None
         super().initialize_episode(physics)
 
     def before_step(self, action, physics):
@@ -79,17 +82,26 @@ class TrackingTask(base.Task):
 
     def measured_output(self, physics) -> np.ndarray:
         """Returns y as the sensors report it (encoder quantisation applied)."""
-        y = np.asarray(physics.outputs(), dtype=float)
+        y = np.array(physics.outputs(), dtype=float)
         if self._quantum is not None:
             angular = np.asarray(self._spec.angular)
             y = np.where(angular, np.round(y / self._quantum) * self._quantum, y)
         return y
 
+    def _signals(self, physics):
+        """Returns (y_d, ẏ_d, ÿ_d, y, ẏ) at the physics' current time, computed once per
+        time (dm_control asks for the reward and the observation of the same state)."""
+        t = physics.data.time
+        if self._cache_time != t:
+            self._cache = (*(self.reference(t, k) for k in range(3)),
+                           self.measured_output(physics),
+                           np.array(physics.output_rates(), dtype=float))
+            self._cache_time = t
+        return self._cache
+
     def get_observation(self, physics):
         t = physics.data.time
-        y_d, yd_dot, yd_ddot = (self.reference(t, k) for k in range(3))
-        y = self.measured_output(physics)
-        y_dot = np.asarray(physics.output_rates(), dtype=float)
+        y_d, yd_dot, yd_ddot, y, y_dot = self._signals(physics)
         obs = collections.OrderedDict()
         obs["time"] = np.array([t])
         obs["reference"] = y_d
@@ -103,7 +115,8 @@ class TrackingTask(base.Task):
         return obs
 
     def get_reward(self, physics):
-        e = self.reference(physics.data.time) - self.measured_output(physics)
+        y_d, _, _, y, _ = self._signals(physics)
+        e = y_d - y
         return float(np.mean(np.exp(-((e / self._spec.tolerance) ** 2))))
 
 

@@ -36,8 +36,7 @@ BEAM_HZ = (1.898, 16.33)
 
 # QDrone (SPEC 2.3).
 QD_MASS, QD_INERTIA, GRAVITY = 1.121, (1.0e-2, 8.2e-3, 1.48e-2), 9.81
-ROTOR_XY = {1: (-0.0879, -0.1068), 2: (0.0879, -0.1068), 3: (-0.0879, 0.1068),
-            4: (0.0879, 0.1068)}
+ROTOR_XY = {1: (-0.0879, -0.1068), 2: (0.0879, -0.1068), 3: (-0.0879, 0.1068), 4: (0.0879, 0.1068)}
 # Spin seen from above, as documented in models/README.md. A rotor spinning CW pushes the
 # airframe CCW: its reaction yaw torque is +z.
 SPIN = {1: "CW", 2: "CCW", 3: "CCW", 4: "CW"}
@@ -50,7 +49,8 @@ def _flex_chain():
         return importlib.import_module("ilc_mj._flex_chain")
     except Exception:  # the package __init__ may be mid-edit; the module stands alone
         spec = importlib.util.spec_from_file_location(
-            "_flex_chain", ROOT / "ilc_mj" / "_flex_chain.py")
+            "_flex_chain", ROOT / "ilc_mj" / "_flex_chain.py"
+        )
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
         return module
@@ -74,8 +74,9 @@ def hover_data(model: mujoco.MjModel) -> mujoco.MjData:
 
 
 def warnings_of(data: mujoco.MjData) -> dict[str, int]:
-    return {mujoco.mjtWarning(i).name: int(w.number)
-            for i, w in enumerate(data.warning) if w.number}
+    return {
+        mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(data.warning) if w.number
+    }
 
 
 # --------------------------------------------------------------------------- every model
@@ -86,20 +87,23 @@ def test_control_period_is_a_multiple_of_the_timestep(name):
     h = load(name).opt.timestep
     steps = round(CONTROL_PERIOD[name] / h)
     assert steps >= 1 and abs(steps * h - CONTROL_PERIOD[name]) < 1e-12, (
-        f"{name}: control period {CONTROL_PERIOD[name]} s is not a multiple of timestep {h}")
+        f"{name}: control period {CONTROL_PERIOD[name]} s is not a multiple of timestep {h}"
+    )
 
 
 @pytest.mark.parametrize("name", MODEL_NAMES)
 def test_every_element_is_named(name):
     model = load(name)
-    kinds = {"body": (mujoco.mjtObj.mjOBJ_BODY, model.nbody, 1),
-             "joint": (mujoco.mjtObj.mjOBJ_JOINT, model.njnt, 0),
-             "geom": (mujoco.mjtObj.mjOBJ_GEOM, model.ngeom, 0),
-             "site": (mujoco.mjtObj.mjOBJ_SITE, model.nsite, 0),
-             "actuator": (mujoco.mjtObj.mjOBJ_ACTUATOR, model.nu, 0),
-             "sensor": (mujoco.mjtObj.mjOBJ_SENSOR, model.nsensor, 0),
-             "light": (mujoco.mjtObj.mjOBJ_LIGHT, model.nlight, 0),
-             "key": (mujoco.mjtObj.mjOBJ_KEY, model.nkey, 0)}
+    kinds = {
+        "body": (mujoco.mjtObj.mjOBJ_BODY, model.nbody, 1),
+        "joint": (mujoco.mjtObj.mjOBJ_JOINT, model.njnt, 0),
+        "geom": (mujoco.mjtObj.mjOBJ_GEOM, model.ngeom, 0),
+        "site": (mujoco.mjtObj.mjOBJ_SITE, model.nsite, 0),
+        "actuator": (mujoco.mjtObj.mjOBJ_ACTUATOR, model.nu, 0),
+        "sensor": (mujoco.mjtObj.mjOBJ_SENSOR, model.nsensor, 0),
+        "light": (mujoco.mjtObj.mjOBJ_LIGHT, model.nlight, 0),
+        "key": (mujoco.mjtObj.mjOBJ_KEY, model.nkey, 0),
+    }
     for kind, (obj, count, first) in kinds.items():
         for i in range(first, count):
             assert mujoco.mj_id2name(model, obj, i), f"{name}: {kind} {i} has no name"
@@ -131,11 +135,13 @@ def test_srv02_drive_constants_follow_quanser(name):
     act, joint = model.actuator("servo_voltage"), model.joint("servo")
     assert act.gainprm[0] == pytest.approx(AM, rel=1e-5), f"{name}: Am"
     assert model.actuator_biastype[act.id] == mujoco.mjtBias.mjBIAS_AFFINE, (
-        f"{name}: biastype must be affine or the back-EMF term is ignored")
+        f"{name}: biastype must be affine or the back-EMF term is ignored"
+    )
     assert act.biasprm[:3] == pytest.approx([0, 0, -BEMF], rel=1e-5), f"{name}: Bemf"
     assert model.dof_damping[joint.dofadr[0]] == pytest.approx(BEQ), f"{name}: Beq"
     assert model.dof_armature[joint.dofadr[0]] == pytest.approx(
-        ETA_G * KG**2 * (JM + JTACH), rel=1e-6), f"{name}: reflected rotor inertia"
+        ETA_G * KG**2 * (JM + JTACH), rel=1e-6
+    ), f"{name}: reflected rotor inertia"
     assert tuple(act.ctrlrange) == (-10, 10), f"{name}: ctrlrange"
 
 
@@ -145,8 +151,8 @@ def test_srv02_rigid_joint_inertia_is_jeq_plus_bar():
     mujoco.mj_forward(model, data)
     j_total = full_mass_matrix(model, data)[0, 0]
     assert j_total == pytest.approx(J_EQ + J_BAR, rel=1e-6), (
-        f"srv02_rigid: inertia at the load shaft {j_total:.6e} != Jeq + Jbar "
-        f"{J_EQ + J_BAR:.6e}")
+        f"srv02_rigid: inertia at the load shaft {j_total:.6e} != Jeq + Jbar {J_EQ + J_BAR:.6e}"
+    )
     assert J_EQ == pytest.approx(2.084e-3, rel=1e-3), "Quanser Jeq from the constants"
 
 
@@ -168,7 +174,8 @@ def test_srv02_speed_gain(name, seconds):
     _, speed = step_response(name, seconds)
     gain = speed[-1]
     assert gain == pytest.approx(AM / (BEQ + BEMF), rel=0.02), (
-        f"{name}: speed gain {gain:.4f} rad/(V s) vs Am/(Beq+Bemf) {AM / (BEQ + BEMF):.4f}")
+        f"{name}: speed gain {gain:.4f} rad/(V s) vs Am/(Beq+Bemf) {AM / (BEQ + BEMF):.4f}"
+    )
     assert gain == pytest.approx(1.53, rel=0.02), f"{name}: speed gain {gain:.4f} vs 1.53"
 
 
@@ -176,10 +183,11 @@ def test_srv02_rigid_time_constant():
     time, speed = step_response("srv02_rigid", 0.3)
     target = 0.632 * speed[-1]
     i = int(np.argmax(speed >= target))
-    tau = np.interp(target, speed[i - 1:i + 1], time[i - 1:i + 1])
+    tau = np.interp(target, speed[i - 1 : i + 1], time[i - 1 : i + 1])
     expected = (J_EQ + J_BAR) / (BEQ + BEMF)
     assert tau == pytest.approx(expected, rel=0.05), (
-        f"srv02_rigid: tau {tau:.5f} s vs Jtotal/(Beq+Bemf) {expected:.5f} s")
+        f"srv02_rigid: tau {tau:.5f} s vs Jtotal/(Beq+Bemf) {expected:.5f} s"
+    )
     assert tau == pytest.approx(0.0272, rel=0.05), f"srv02_rigid: tau {tau:.5f} vs 0.0272 s"
 
 
@@ -197,13 +205,19 @@ def test_srv02_rigid_and_flex_share_the_hub():
 
 def beam_lambdas(mu: float, count: int = 2) -> list[float]:
     def f(x):
-        return (1 + math.cos(x) * math.cosh(x)
-                + mu * x * (math.cos(x) * math.sinh(x) - math.sin(x) * math.cosh(x)))
+        return (
+            1
+            + math.cos(x) * math.cosh(x)
+            + mu * x * (math.cos(x) * math.sinh(x) - math.sin(x) * math.cosh(x))
+        )
 
     grid = np.linspace(0.1, 15, 3000)
     values = [f(x) for x in grid]
-    roots = [brentq(f, a, b) for a, b, fa, fb in
-             zip(grid[:-1], grid[1:], values[:-1], values[1:], strict=True) if fa * fb < 0]
+    roots = [
+        brentq(f, a, b)
+        for a, b, fa, fb in zip(grid[:-1], grid[1:], values[:-1], values[1:], strict=True)
+        if fa * fb < 0
+    ]
     return roots[:count]
 
 
@@ -234,7 +248,8 @@ def test_flex_hub_locked_modes_match_the_beam(segments):
     error = hz / beam_hz() - 1
     label = "checked-in" if segments is None else f"N={segments}"
     assert np.all(np.abs(error) < 0.02), (
-        f"srv02_flex ({label}): modes {hz} Hz, errors {100 * error} % vs {beam_hz()} Hz")
+        f"srv02_flex ({label}): modes {hz} Hz, errors {100 * error} % vs {beam_hz()} Hz"
+    )
 
 
 def test_flex_default_n_and_checked_in_file_match_the_generator():
@@ -244,7 +259,8 @@ def test_flex_default_n_and_checked_in_file_match_the_generator():
     assert model.njnt - 1 == fc.DEFAULT_SEGMENTS, "checked-in srv02_flex.xml is not default N"
     text = (MODELS / "srv02_flex.xml").read_text()
     assert text == fc.flex_model_xml(fc.DEFAULT_SEGMENTS), (
-        "models/srv02_flex.xml differs from `python -m ilc_mj._flex_chain` output")
+        "models/srv02_flex.xml differs from `python -m ilc_mj._flex_chain` output"
+    )
 
 
 @pytest.mark.parametrize("segments", [10, 15])
@@ -256,7 +272,8 @@ def test_flex_chain_mass_and_stiffness(segments):
     assert model.body("tip_mass").mass[0] == pytest.approx(TIP_MASS), f"N={segments}: m_t"
     k = [model.joint(f"flex_{i}").stiffness[0] for i in range(1, segments + 1)]
     assert k == pytest.approx([EI * segments / LENGTH] * segments, rel=1e-6), (
-        f"N={segments}: hinge stiffness != EI/dl")
+        f"N={segments}: hinge stiffness != EI/dl"
+    )
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     tip = data.site("tip").xpos - data.body("hub").xpos
@@ -278,14 +295,15 @@ def test_flex_free_vibration_at_the_first_mode_and_sensor_rates():
         mujoco.mj_forward(model, data)  # sensors at the state just reached
         deflection[i] = data.sensor("tip_deflection").data[1]
         rate[i] = data.sensor("tip_deflection_rate").data[1]
-    later = deflection[steps // 4:]  # mode 2 (zeta about 9 %) has died out after 1 s
+    later = deflection[steps // 4 :]  # mode 2 (zeta about 9 %) has died out after 1 s
     up = np.flatnonzero((later[:-1] < 0) & (later[1:] >= 0))
     hz = (len(up) - 1) / ((up[-1] - up[0]) * h)
     assert hz == pytest.approx(BEAM_HZ[0], rel=0.02), f"srv02_flex: free vibration {hz:.4f} Hz"
     derivative = np.gradient(later, h)[1:-1]
-    rate = rate[steps // 4:][1:-1]
+    rate = rate[steps // 4 :][1:-1]
     assert np.max(np.abs(derivative - rate)) < 0.01 * np.max(np.abs(rate)), (
-        "srv02_flex: tip_deflection_rate[1] is not d/dt tip_deflection[1]")
+        "srv02_flex: tip_deflection_rate[1] is not d/dt tip_deflection[1]"
+    )
 
 
 # --------------------------------------------------------------------------- QDrone / gimbal
@@ -318,8 +336,9 @@ def allocation(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     At identity orientation the free joint's rows are world force (0:3) and body torque (3:6).
     """
     moment = np.zeros((model.nu, model.nv))
-    mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz,
-                            data.moment_rowadr, data.moment_colind)
+    mujoco.mju_sparse2dense(
+        moment, data.actuator_moment, data.moment_rownnz, data.moment_rowadr, data.moment_colind
+    )
     return moment[:, [2, 3, 4, 5]].T
 
 
@@ -329,10 +348,14 @@ def test_qdrone_allocation_has_rank_4_and_matches_geometry():
     matrix = allocation(model, data)
     assert np.linalg.matrix_rank(matrix) == 4, f"qdrone allocation rank < 4:\n{matrix}"
     reaction = {"CW": YAW_PER_THRUST, "CCW": -YAW_PER_THRUST}
-    expected = np.array([[1, 1, 1, 1],
-                         [ROTOR_XY[i][1] for i in range(1, 5)],
-                         [-ROTOR_XY[i][0] for i in range(1, 5)],
-                         [reaction[SPIN[i]] for i in range(1, 5)]])
+    expected = np.array(
+        [
+            [1, 1, 1, 1],
+            [ROTOR_XY[i][1] for i in range(1, 5)],
+            [-ROTOR_XY[i][0] for i in range(1, 5)],
+            [reaction[SPIN[i]] for i in range(1, 5)],
+        ]
+    )
     assert matrix == pytest.approx(expected, abs=1e-12), f"qdrone allocation:\n{matrix}"
 
 
@@ -364,11 +387,13 @@ def test_qdrone_roll_and_pitch_patterns():
     left = {i: (0.05 if ROTOR_XY[i][1] > 0 else -0.05) for i in ROTOR_XY}
     gyro = run_pattern("qdrone", left, 0.2).sensor("imu_gyro").data
     assert gyro[0] > 0.1 and max(abs(gyro[1]), abs(gyro[2])) < 1e-6 * gyro[0], (
-        f"qdrone: more thrust on the left rotors must roll +x, gyro {gyro}")
+        f"qdrone: more thrust on the left rotors must roll +x, gyro {gyro}"
+    )
     back = {i: (0.05 if ROTOR_XY[i][0] < 0 else -0.05) for i in ROTOR_XY}
     gyro = run_pattern("qdrone", back, 0.2).sensor("imu_gyro").data
     assert gyro[1] > 0.1 and max(abs(gyro[0]), abs(gyro[2])) < 1e-6 * gyro[1], (
-        f"qdrone: more thrust on the back rotors must pitch +y (nose down), gyro {gyro}")
+        f"qdrone: more thrust on the back rotors must pitch +y (nose down), gyro {gyro}"
+    )
 
 
 def test_gimbal_carries_the_same_drone():
@@ -391,10 +416,13 @@ def test_gimbal_hover_is_an_equilibrium_with_com_on_the_roll_axis():
     assert model.jnt_axis[roll] == pytest.approx([1, 0, 0]), "roll about drone x"
 
 
-@pytest.mark.parametrize("axis,pattern", [
-    ("roll", {1: -0.1, 2: -0.1, 3: 0.1, 4: 0.1}),
-    ("yaw", yaw_pattern(0.5)),
-])
+@pytest.mark.parametrize(
+    "axis,pattern",
+    [
+        ("roll", {1: -0.1, 2: -0.1, 3: 0.1, 4: 0.1}),
+        ("yaw", yaw_pattern(0.5)),
+    ],
+)
 def test_gimbal_responds_only_on_the_commanded_axis(axis, pattern):
     model = load("gimbal")
     start = hover_data(model).body("qdrone").xpos.copy()
