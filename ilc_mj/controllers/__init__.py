@@ -16,6 +16,13 @@ from ilc_mj.controllers.classic import (
     PGains,
     PTypePolicy,
 )
+from ilc_mj.controllers.flexible import FlexibleAdaptivePolicy, FlexibleGains
+from ilc_mj.controllers.quadrotor import (
+    DroneILCGains,
+    DroneILCPolicy,
+    GimbalILCGains,
+    GimbalILCPolicy,
+)
 
 
 @dataclass(frozen=True)
@@ -31,6 +38,9 @@ LAWS: dict[str, Law] = {
     "p": Law(PGains, PTypePolicy, "P-type ILC, eq. 2.4"),
     "pd": Law(PDGains, PDTypePolicy, "PD-type (Arimoto) ILC, eq. 3.29"),
     "adaptive": Law(AdaptiveGains, AdaptivePolicy, "adaptive-type ILC, eqs. 3.45-3.49"),
+    "drone_ilc": Law(DroneILCGains, DroneILCPolicy, "hierarchical adaptive ILC, thesis 4.2"),
+    "gimbal_ilc": Law(GimbalILCGains, GimbalILCPolicy, "attitude-loop adaptive ILC, 4.2.1"),
+    "flexible": Law(FlexibleGains, FlexibleAdaptivePolicy, "flexible-arm adaptive ILC, §3.2.3"),
 }
 
 

@@ -1,0 +1,262 @@
+"""Adaptive ILC of the flexible SRV02 link with a smooth dead-zone inverse (thesis §3.2.3).
+
+One controller, :class:`FlexibleAdaptivePolicy`, with the dead-zone inverse as a switch
+(``inverse = "smooth" | "none" | "exact"``). The pure update functions below are the
+thesis' equations, one each; the policy holds the state and calls them.
+
+Sign convention. The thesis writes e_th = θ − θ_d; the suite's one convention is
+e = θ_d − θ (observation ``error``), so e_th = −e. Everything here is converted once:
+
+* eq. 3.74, read as θ̇_r = θ̇_d − λ·e_th = θ̇_d + λ·e. (The printed θ̇_r = λ·e_i drops θ̇_d
+  — with it s = θ̇ − λe_th would not vanish on the reference — the standard reading is
+  the reference velocity of Slotine–Li; θ̈_r = θ̈_d + λ·ė.)
+* eq. 3.76, s = θ̇ − θ̇_r = −(ė + λe): the thesis' s (positive when the hub runs ahead).
+  The recorded signal ``s`` is this s.
+
+Where the thesis is open (documented choices, also in ``tasks/srv02_flex/sine.toml``):
+
+* Regressor. Θ = [Θ_θ | Θ_p] is split per row of eq. 3.60 and *reduced* to the terms a
+  voltage-driven hub and a one-coordinate link keep:
+  Y_θ = [θ̈_r, θ̇_r, p̈_r, 0, 0, 0]  (hub inertia, viscous + back-EMF damping, link
+  coupling M_θp), Y_p = [0, 0, 0, p̈_r, ṗ_r, p]  (link inertia M_pp, damping η₁,
+  stiffness g_p/p). Units: per-volt equivalents (V·s²/rad, V·s/rad, V·s²/m; the p row
+  in the same "per unit input" scale). All six are physically positive, which is what
+  the ε-branch of eq. 3.82 keeps them.
+* ṗ_r. Eq. 3.75, Y_p(p̈_r, ṗ_r, p)·Θ̂ = α·tanh(ṗ − ṗ_r) + ŵ_p, is a first-order ODE for
+  ṗ_r; it is integrated with the control step (explicit Euler), ṗ_r(0) = ṗ(0) as the
+  thesis says, so r(0) = 0. p is the tip deflection (m) of ``ilc_mj.srv02_flex``.
+* Θ̂ (eq. 3.82) is a vector adapted within a trial (explicit Euler with the control step)
+  and carried across trials (eq. 3.83, Θ̂₁(0) = δ); ŵ_θ, ŵ_p are time functions (N,)
+  learned between trials (eqs. 3.80–3.81, gain ``phi``: the text's ξ, Table 3.1's φ).
+* Dead-zone parameters ξ̂ = [m̂_r, m̂_r b̂_r, m̂_l, m̂_l b̂_l] (eq. 3.71) in the SPEC §3
+  convention b_l ≤ 0 ≤ b_r, so the true m_l b_l ≤ 0. Adapted by eq. 3.73,
+  ξ̂̇ = −Γ ψ̄ s with ψ̄ of eq. 3.72, explicit Euler, projected onto a box with m̂ > 0,
+  m̂_r b̂_r ≥ 0 ≥ m̂_l b̂_l, and carried across trials like Θ̂.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ilc_mj.controllers.base import ILCPolicy, require
+from ilc_mj.deadzone import deadzone_inverse, smooth_inverse, smooth_weights
+from ilc_mj.schema import bounds
+
+INVERSES = ("smooth", "none", "exact")
+N_THETA = 6  # [J, B, M_θp | M_pp, η₁, k_p], see the module docstring
+
+
+# --- pure laws -------------------------------------------------------------------------
+
+def reference_velocity(e, e_dot, ref_rate, ref_accel, lam: float):
+    """Returns (θ̇_r, θ̈_r) of eq. 3.74 in the suite's sign: θ̇_r = θ̇_d + λe, θ̈_r = θ̈_d + λė.
+
+    e = θ_d − θ (rad), ė (rad/s), θ̇_d (rad/s), θ̈_d (rad/s²); scalars or arrays alike.
+    """
+    return ref_rate + lam * e, ref_accel + lam * e_dot
+
+
+def sliding_s(e, e_dot, lam: float):
+    """Returns s = θ̇ − θ̇_r = −(ė + λe) (eq. 3.76, thesis sign), rad/s."""
+    return -(e_dot + lam * e)
+
+
+def p_reference_accel(p_dot_r: float, p: float, r: float, w_p: float, theta: np.ndarray,
+                      alpha: float, eps: float) -> float:
+    """Returns p̈_r from eq. 3.75 solved for it (our reduced Y_p = [p̈_r, ṗ_r, p]):
+
+    Θ̂₄ p̈_r + Θ̂₅ ṗ_r + Θ̂₆ p = α·tanh(r) + ŵ_p,  r = ṗ − ṗ_r  (m/s², p in m).
+    Θ̂₄ is kept ≥ ``eps`` by eq. 3.82; the division uses max(Θ̂₄, eps).
+    """
+    return (alpha * math.tanh(r) + w_p - theta[4] * p_dot_r - theta[5] * p) / max(theta[3], eps)
+
+
+def regressors(th_dd_r: float, th_dot_r: float, p_dd_r: float, p_dot_r: float,
+               p: float, out: np.ndarray | None = None) -> np.ndarray:
+    """Returns Y (2, 6): row 0 Y_θ = [θ̈_r, θ̇_r, p̈_r, 0, 0, 0], row 1 Y_p = [0, 0, 0, p̈_r, ṗ_r, p]."""
+    y = np.zeros((2, N_THETA)) if out is None else out
+    y[0, 0], y[0, 1], y[0, 2] = th_dd_r, th_dot_r, p_dd_r
+    y[1, 3], y[1, 4], y[1, 5] = p_dd_r, p_dot_r, p
+    return y
+
+
+def tracking_torque(s: float, y_theta: np.ndarray, theta: np.ndarray, w_theta: float,
+                    mu: float, beta: float) -> float:
+    """Returns the desired actuator output u_d = −μ tanh(βs) + Y_θ Θ̂ − ŵ_θ (eq. 3.79), V."""
+    return -mu * math.tanh(beta * s) + float(y_theta @ theta) - w_theta
+
+
+def theta_rate(theta: np.ndarray, y: np.ndarray, s: float, r: float, gamma: float,
+               eps: float, eps1: float) -> np.ndarray:
+    """Returns Θ̂̇ of eq. 3.82: Θ_u = −(Y_θᵀ s + Y_pᵀ r), and per entry j
+    γ·Θ_u,j if Θ̂_j ≥ ε, else γ·√(Θ_u,j² + ε₁) (which pushes Θ̂_j back above ε)."""
+    theta_u = -(y[0] * s + y[1] * r)
+    return np.where(theta >= eps, gamma * theta_u, gamma * np.sqrt(theta_u * theta_u + eps1))
+
+
+def psi_bar(u_d, v, eps0: float) -> np.ndarray:
+    """Returns ψ̄ = [−φ_r v, φ_r, −φ_l v, φ_l] of eq. 3.72 (φ of eq. 3.64 at u_d), (4,) or (..., 4)."""
+    phi_r, phi_l = smooth_weights(u_d, eps0)
+    v = np.asarray(v, dtype=float)
+    return np.stack([-phi_r * v, phi_r, -phi_l * v, phi_l], axis=-1)
+
+
+def xi_rate(u_d: float, v: float, s: float, gamma_dz: float, eps0: float) -> np.ndarray:
+    """Returns ξ̂̇ = −Γ ψ̄ s (eq. 3.73), (4,): [m̂_r, m̂_r b̂_r, m̂_l, m̂_l b̂_l] per s."""
+    return -gamma_dz * s * psi_bar(u_d, v, eps0)
+
+
+def project_xi(xi: np.ndarray, m_min: float, m_max: float, mb_max: float) -> np.ndarray:
+    """Returns ξ̂ clipped to m̂ ∈ [m_min, m_max], 0 ≤ m̂_r b̂_r ≤ mb_max, −mb_max ≤ m̂_l b̂_l ≤ 0."""
+    return np.clip(xi, (m_min, 0.0, m_min, -mb_max), (m_max, mb_max, m_max, 0.0))
+
+
+def learn_disturbance(w: np.ndarray, sliding: np.ndarray, phi: float, bound: float) -> np.ndarray:
+    """Returns ŵ_i = ŵ_{i−1} + φ·s_i (eq. 3.80; eq. 3.81 with r), clipped to ±bound; (N,)."""
+    return np.clip(w + phi * sliding, -bound, bound)
+
+
+# --- gains and policy ------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class FlexibleGains:
+    """Flexible-arm adaptive ILC (eqs. 3.63–3.83). Defaults: thesis Table 3.1.
+
+    ``inverse``: ``"smooth"`` (eqs. 3.63–3.64 with ξ̂ adapted by 3.73, the thesis design),
+    ``"none"`` (u_d sent as it is, Figs 3.22–3.23), ``"exact"`` (eq. 3.61 inverted with the
+    true parameters ``oracle_*`` copied into the task file — a reference row only, it
+    needs ``oracle = true``). ``gamma_dz``: Γ of eq. 3.73, which Table 3.1 does not list.
+    ``xi0``: initial ξ̂ (Table 3.1 magnitudes; m̂_l b̂_l negative in the SPEC sign).
+    """
+
+    lam: float = field(default=5.0, metadata=bounds(lo=0.0, lo_open=True, doc="λ (1/s)"))
+    alpha: float = field(default=0.1, metadata=bounds(lo=0.0, lo_open=True))
+    eps: float = field(default=1e-3, metadata=bounds(lo=0.0, lo_open=True))
+    eps1: float = field(default=1e-5, metadata=bounds(lo=0.0, lo_open=True))
+    beta: float = field(default=2.0, metadata=bounds(lo=0.0, lo_open=True))
+    gamma: float = field(default=0.5, metadata=bounds(lo=0.0))
+    delta: float = field(default=0.1, metadata=bounds(lo=0.0, lo_open=True))
+    phi: float = field(default=0.5, metadata=bounds(lo=0.0))
+    mu: float = field(default=0.2, metadata=bounds(lo=0.0))
+    eps0: float = field(default=0.01, metadata=bounds(lo=0.0, lo_open=True))
+    inverse: str = "smooth"
+    gamma_dz: float = field(default=0.5, metadata=bounds(lo=0.0))
+    xi0: tuple[float, ...] = (1.0, 0.01, 1.0, -0.01)
+    m_min: float = field(default=0.1, metadata=bounds(lo=0.0, lo_open=True))
+    m_max: float = field(default=10.0, metadata=bounds(lo=0.0, lo_open=True))
+    mb_max: float = field(default=2.0, metadata=bounds(lo=0.0))
+    theta_bound: float = field(default=10.0, metadata=bounds(lo=0.0, lo_open=True))
+    w_bound: float = field(default=10.0, metadata=bounds(lo=0.0, lo_open=True))
+    oracle: bool = False
+    oracle_b_r: float | None = None
+    oracle_b_l: float | None = None
+    oracle_m_r: float | None = None
+    oracle_m_l: float | None = None
+    learning: bool = True
+
+    def __post_init__(self):
+        if self.inverse not in INVERSES:
+            raise ValueError(f"inverse must be one of {', '.join(INVERSES)}, got {self.inverse!r}")
+        if len(self.xi0) != 4:
+            raise ValueError(f"xi0 must have 4 entries [m_r, m_r b_r, m_l, m_l b_l], got {self.xi0}")
+        m_r, mrbr, m_l, mlbl = self.xi0
+        if not (m_r > 0 and m_l > 0 and mrbr >= 0 >= mlbl):
+            raise ValueError(f"xi0 needs m_r, m_l > 0 and m_r b_r >= 0 >= m_l b_l, got {self.xi0}")
+        if not self.m_min < self.m_max:
+            raise ValueError(f"m_min must be < m_max, got {self.m_min}, {self.m_max}")
+        oracle = (self.oracle_b_r, self.oracle_b_l, self.oracle_m_r, self.oracle_m_l)
+        if self.inverse == "exact":
+            if not self.oracle or any(x is None for x in oracle):
+                raise ValueError("inverse = 'exact' reads the true dead-zone: it needs oracle = "
+                                 "true and oracle_b_r, oracle_b_l, oracle_m_r, oracle_m_l")
+        elif self.oracle or any(x is not None for x in oracle):
+            raise ValueError("oracle parameters are only for inverse = 'exact'")
+
+
+class FlexibleAdaptivePolicy(ILCPolicy):
+    """Adaptive ILC with smooth dead-zone inverse for the flexible link (thesis §3.2.3).
+
+    Per control step: s, r (eqs. 3.74–3.77), u_d (eq. 3.79), v = DI(u_d) (eq. 3.63 with
+    ξ̂, or none, or the exact oracle inverse), then Θ̂ (eq. 3.82), ṗ_r (eq. 3.75) and ξ̂
+    (eq. 3.73) advance one step. Between trials ŵ_θ += φ s, ŵ_p += φ r (eqs. 3.80–3.81);
+    Θ̂ and ξ̂ carry over (eq. 3.83). The action is v (V, before the plant's dead-zone).
+
+    Records ``s`` (rad/s), ``r`` (m/s), ``u_d`` (V, the desired actuator output) and
+    ``xi_hat`` (4,). Needs observations error, error_rate, reference_rate,
+    reference_accel, tip_deflection (p, m), tip_deflection_rate (ṗ, m/s).
+    """
+
+    def __init__(self, gains: FlexibleGains, horizon: int, action_spec):
+        super().__init__(horizon, action_spec)
+        if self.n_actions != 1:
+            raise ValueError(f"FlexibleAdaptivePolicy drives one actuator, got {self.n_actions}")
+        self.gains = gains
+        self.learning = gains.learning
+        self.w_theta = np.zeros(self.horizon)
+        self.w_p = np.zeros(self.horizon)
+        self.theta = np.full(N_THETA, gains.delta)        # Θ̂₁(0) = δ (eq. 3.83)
+        self.xi = np.array(gains.xi0, dtype=float)
+        self.history: list[dict[str, np.ndarray]] = []     # Θ̂, ξ̂ at the end of each trial
+        self._y = np.zeros((2, N_THETA))
+        self._p_dot_r = 0.0
+        self._dt: float | None = None
+        self._t_prev = 0.0
+
+    def signal_names(self):
+        return ("s", "r", "u_d", "xi_hat")
+
+    def _inverse(self, u_d: float) -> float:
+        g = self.gains
+        if g.inverse == "smooth":
+            return float(smooth_inverse(u_d, self.xi, g.eps0))
+        if g.inverse == "exact":
+            return float(deadzone_inverse(u_d, g.oracle_b_r, g.oracle_b_l, g.oracle_m_r,
+                                          g.oracle_m_l))
+        return u_d
+
+    def act(self, k, observation):
+        g = self.gains
+        name = type(self).__name__
+        t = float(require(observation, "time", name)[0])
+        if k == 0:
+            self._p_dot_r = float(require(observation, "tip_deflection_rate", name)[0])
+        elif self._dt is None:
+            self._dt = t - self._t_prev
+        self._t_prev = t
+        e = float(observation["error"][0])
+        e_dot = float(observation["error_rate"][0])
+        th_dot_r, th_dd_r = reference_velocity(e, e_dot, float(observation["reference_rate"][0]),
+                                               float(observation["reference_accel"][0]), g.lam)
+        s = sliding_s(e, e_dot, g.lam)
+        p = float(require(observation, "tip_deflection", name)[0])
+        p_dot = float(observation["tip_deflection_rate"][0])
+        r = p_dot - self._p_dot_r
+        p_dd_r = p_reference_accel(self._p_dot_r, p, r, float(self.w_p[k]), self.theta,
+                                   g.alpha, g.eps)
+        y = regressors(th_dd_r, th_dot_r, p_dd_r, self._p_dot_r, p, self._y)
+        u_d = tracking_torque(s, y[0], self.theta, float(self.w_theta[k]), g.mu, g.beta)
+        v = self._inverse(u_d)
+        signals = {"s": s, "r": r, "u_d": u_d, "xi_hat": self.xi.copy()}
+        dt = self._dt or 0.0   # the first step of trial 1 has no Δ yet: no adaptation there
+        if dt:
+            theta = self.theta + dt * theta_rate(self.theta, y, s, r, g.gamma, g.eps, g.eps1)
+            self.theta = np.clip(theta, 0.0, g.theta_bound)
+            self._p_dot_r += dt * p_dd_r
+            if g.inverse == "smooth":
+                v_sent = min(max(v, float(self.lower[0])), float(self.upper[0]))
+                xi = self.xi + dt * xi_rate(u_d, v_sent, s, g.gamma_dz, g.eps0)
+                self.xi = project_xi(xi, g.m_min, g.m_max, g.mb_max)
+        return np.array([v]), signals
+
+    def learn(self, record):
+        g = self.gains
+        self.w_theta = learn_disturbance(self.w_theta, record["s"][:, 0], g.phi, g.w_bound)
+        self.w_p = learn_disturbance(self.w_p, record["r"][:, 0], g.phi, g.w_bound)
+
+    def end_trial(self) -> None:
+        if self._pending:
+            self.history.append({"theta": self.theta.copy(), "xi": self.xi.copy()})
+        super().end_trial()

@@ -1,0 +1,346 @@
+"""Hierarchical adaptive ILC for the QDrone and the gimbal (thesis §4.2).
+
+Structure (SPEC §5). Every loop is the thesis' sliding-surface ILC, channel by channel:
+
+    s = ė + α·e,   u = Θ̂·Y + β·(L + Γ·Y²)·s + H          (eqs. 4.5, 4.21, 4.28 / 4.35, 4.57, 4.64)
+    H_{i+1} = Proj(H_i + β·L·s_i)                            (eqs. 4.13–4.14 / 4.49–4.50)
+    Θ̂_{i+1} = Proj(Θ̂_i + β·Γ·Y·s_i)                         (eqs. 4.26–4.27 / 4.62–4.63)
+
+pointwise in time (H, Θ̂ are (N, channels) tables), with e = y_d − y (the thesis writes
+e = q − q_d, so its −βLS is our +βLs). Without parameter learning (§4.2.1.1 / §4.2.2.1)
+Θ̂ stays at its nominal value Θ̂₁ and Γ = 0: the term Θ̂₁·Y is then the nominal model
+compensation C = D̂·(q̈_d + α·ė) plus gravity. ``learning = false`` freezes H and Θ̂ too:
+the same controller as a plain feedback baseline.
+
+* **Position loop** (§4.2.2), channels x, y, z: the plant is the point mass of eq. 4.4,
+  m·q̈ = F − m·g·e_z + U_a, so D = m·I, Y = q̈_d + α·ė (+ g on z) and Θ = m (one parameter
+  per channel, Θ̂₁ = the nominal mass; the thesis' sim_z uses Θ̂_z1 = 1.1). Its output, the
+  desired force F (N, world frame), is turned into the thrust U₁ = F·b₃ (b₃ the measured
+  body z axis) and roll/pitch commands by inverting the thrust direction of eq. 4.1
+  exactly: with F' = R_z(−ψ)·F, θ_c = atan2(F'_x, F'_z), φ_c = atan2(−F'_y, √(F'_x² + F'_z²)),
+  each clipped to ±``tilt_limit``. (Eq. 4.3 is the small-angle form: ẍ = g·θ, ÿ = −g·φ.)
+* **Attitude loop** (§4.2.1), channels roll, pitch, yaw: D = diag(I_x, I_y, I_z) (nominal
+  SPEC §2.3 values), Y = q̈_c + α·ė, Θ = the inertia. It tracks the position loop's φ_c, θ_c
+  and the reference's ψ_d; the rates of φ_c, θ_c are taken as 0 (they are not available
+  analytically, and differencing them would feed the position loop's noise-free but sharp
+  changes straight into the torques) — the learning removes the repetitive lag this leaves.
+* **Mixer**: U = A·f from the model's rotor sites and reaction-torque gears
+  (:func:`allocation_matrix`), f = A⁻¹·U, each rotor clipped to its ``ctrlrange``
+  (:func:`mix`). At saturation the yaw torque is given up first (scaled down until every
+  rotor fits), then each rotor is clipped: thrust and roll/pitch keep priority.
+
+The controller never reads the true mass, payload or rotor scale: it uses its own nominal
+``mass``/``ixx``/``iyy``/``izz`` from the gains table and the nominal model's geometry.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from ilc_mj import laws
+from ilc_mj.controllers.base import ILCPolicy, require
+from ilc_mj.schema import bounds
+
+GRAVITY = 9.81  # m/s², as set in models/qdrone.xml and gimbal.xml
+
+
+# mixer ---------------------------------------------------------------------------------
+
+def allocation_matrix(model: mujoco.MjModel, body: str = "qdrone") -> np.ndarray:
+    """Returns A (4, 4): [U₁ (N), τ_x, τ_y, τ_z (N·m)] = A·f for rotor thrusts f (N).
+
+    Built from the model alone: each actuator's site position relative to the body's
+    centre of mass, its thrust direction (the site's z axis) and the reaction moment of
+    its gear (entries 3–5, along the site axes), all in the body frame. Columns follow
+    the actuator order (rotor_1 … rotor_4).
+    """
+    b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+    com = np.array(model.body_ipos[b])
+    a = np.zeros((4, model.nu))
+    for i in range(model.nu):
+        if model.actuator_trntype[i] != mujoco.mjtTrn.mjTRN_SITE:
+            raise ValueError(f"actuator {i} does not act on a site")
+        site = model.actuator_trnid[i, 0]
+        if model.site_bodyid[site] != b:
+            raise ValueError(f"actuator {i}'s site is not on body {body!r}")
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, model.site_quat[site])
+        rot = rot.reshape(3, 3)
+        gear = model.actuator_gear[i]
+        direction = rot @ gear[:3]
+        moment = np.cross(model.site_pos[site] - com, direction) + rot @ gear[3:6]
+        a[0, i] = direction[2]
+        a[1:, i] = moment
+    return a
+
+
+def mix(u: np.ndarray, a_inv: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Returns rotor thrusts f (4,) in N for U = [U₁, τ_x, τ_y, τ_z] (N, N·m).
+
+    f = A⁻¹·U when that fits [lo, hi] per rotor. Otherwise the yaw part A⁻¹·[0, 0, 0, τ_z]
+    is scaled by the largest factor in [0, 1] that keeps every rotor in range (yaw gives
+    way first), then every rotor is clipped (a rotor's thrust, and so the torques, are then
+    what the clipping leaves).
+    """
+    f = a_inv @ u
+    if np.all(f >= lo) and np.all(f <= hi):
+        return f
+    yaw = a_inv[:, 3] * u[3]
+    rest = f - yaw
+    scale = 1.0
+    for j in range(f.shape[0]):
+        if yaw[j] > 0 and rest[j] + yaw[j] > hi[j]:
+            scale = min(scale, max(hi[j] - rest[j], 0.0) / yaw[j])
+        elif yaw[j] < 0 and rest[j] + yaw[j] < lo[j]:
+            scale = min(scale, max(rest[j] - lo[j], 0.0) / -yaw[j])
+    return np.clip(rest + scale * yaw, lo, hi)
+
+
+def nominal_mixer(plant: str) -> tuple[np.ndarray, np.ndarray]:
+    """Returns (A, A⁻¹) of the nominal model ``models/<plant>.xml`` (no disturbances)."""
+    from ilc_mj.config import plant_module
+
+    a = allocation_matrix(plant_module(plant).build_model())
+    return a, np.linalg.inv(a)
+
+
+# learning law -------------------------------------------------------------------------
+
+def sliding_ilc_update(h: np.ndarray, theta: np.ndarray, s: np.ndarray, regressor: np.ndarray,
+                       beta: float, gain_l, gamma, h_bound, theta_bound
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Memory update of the hierarchical ILC, pointwise in time, one parameter per channel.
+
+    H_{i+1} = Proj(H_i + β·L·s_i) (eqs. 4.13–4.14), Θ̂_{i+1} = Proj(Θ̂_i + β·Γ·Y·s_i)
+    (eqs. 4.26–4.27 with the SPEC's "≥" in the first case; Γ = 0: no parameter learning).
+
+    Args:
+      h, theta: H_i and Θ̂_i, (N, ch), input units and parameter units.
+      s: sliding variables s_i = ė + α·e, (N, ch).
+      regressor: Y per sample and channel, (N, ch).
+      beta: β (scalar); gain_l, gamma: L and Γ per channel, (ch,) or scalars.
+      h_bound, theta_bound: projection bounds U^b, Θ^b, (ch,) or scalars.
+    """
+    h_next = laws.project(h + beta * np.asarray(gain_l) * s, h_bound)
+    theta_next = laws.project(theta + beta * np.asarray(gamma) * regressor * s, theta_bound)
+    return h_next, theta_next
+
+
+def sliding_ilc_control(s: np.ndarray, h: np.ndarray, theta: np.ndarray, regressor: np.ndarray,
+                        beta: float, gain_l, gamma) -> np.ndarray:
+    """Returns u = Θ̂·Y + β·(L + Γ·Y²)·s + H (eqs. 4.21 + 4.28), per channel, any shape."""
+    return theta * regressor + beta * (gain_l + gamma * regressor * regressor) * s + h
+
+
+# gains --------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class GimbalILCGains:
+    """Attitude-loop ILC (thesis §4.2.1). Units: α in 1/s, L in N·m·s/rad, bounds in N·m.
+
+    Nominal model (the controller's own estimates, SPEC §2.3): ``mass`` (kg) sets the
+    collective thrust m̂·g the gimbal tasks hold; ``ixx``, ``iyy``, ``izz`` (kg·m²) are Θ̂₁.
+    ``gamma_att`` is Γ of the parameter law (used only with ``parameter_learning``),
+    ``theta_bound_att`` its projection bound (kg·m²).
+    """
+
+    learning: bool = True
+    parameter_learning: bool = False
+    beta: float = field(default=1.0, metadata=bounds(lo=0.0, lo_open=True))
+    mass: float = field(default=1.121, metadata=bounds(lo=0.0, lo_open=True))
+    ixx: float = field(default=1.0e-2, metadata=bounds(lo=0.0, lo_open=True))
+    iyy: float = field(default=8.2e-3, metadata=bounds(lo=0.0, lo_open=True))
+    izz: float = field(default=1.48e-2, metadata=bounds(lo=0.0, lo_open=True))
+    alpha_att: float = field(default=6.0, metadata=bounds(lo=0.0, lo_open=True))
+    alpha_yaw: float = field(default=3.0, metadata=bounds(lo=0.0, lo_open=True))
+    l_att: float = field(default=0.06, metadata=bounds(lo=0.0))
+    l_yaw: float = field(default=0.06, metadata=bounds(lo=0.0))
+    h_bound_att: float = field(default=0.3, metadata=bounds(lo=0.0, lo_open=True))
+    h_bound_yaw: float = field(default=0.1, metadata=bounds(lo=0.0, lo_open=True))
+    gamma_att: float = field(default=1.0e-3, metadata=bounds(lo=0.0))
+    theta_bound_att: float = field(default=0.1, metadata=bounds(lo=0.0, lo_open=True))
+
+
+@dataclass(frozen=True)
+class DroneILCGains(GimbalILCGains):
+    """Position loop (§4.2.2) over the attitude loop (§4.2.1). Position units: α in 1/s,
+    L in N·s/m, H bounds in N, Γ in kg²/(N·s) (Θ = mass), Θ bound in kg; ``tilt_limit``
+    (rad) bounds the roll/pitch commands. ``learn_attitude = false`` keeps the attitude
+    loop pure feedback (the position loop still learns)."""
+
+    alpha_xy: float = field(default=1.0, metadata=bounds(lo=0.0, lo_open=True))
+    alpha_z: float = field(default=2.0, metadata=bounds(lo=0.0, lo_open=True))
+    l_xy: float = field(default=2.2, metadata=bounds(lo=0.0))
+    l_z: float = field(default=4.5, metadata=bounds(lo=0.0))
+    h_bound_xy: float = field(default=3.0, metadata=bounds(lo=0.0, lo_open=True))
+    h_bound_z: float = field(default=5.0, metadata=bounds(lo=0.0, lo_open=True))
+    gamma_pos: float = field(default=0.02, metadata=bounds(lo=0.0))
+    theta_bound_pos: float = field(default=3.0, metadata=bounds(lo=0.0, lo_open=True))
+    tilt_limit: float = field(default=0.35, metadata=bounds(lo=0.0, lo_open=True, hi=1.2))
+    learn_attitude: bool = True
+
+
+# policies -----------------------------------------------------------------------------
+
+class _SlidingILC:
+    """The memory of one loop: H, Θ̂ and this trial's s and Y, each (N, ch)."""
+
+    def __init__(self, horizon: int, theta0: np.ndarray, beta: float, gain_l: np.ndarray,
+                 gamma: np.ndarray, h_bound: np.ndarray, theta_bound: np.ndarray):
+        n = len(theta0)
+        self.beta, self.gain_l, self.gamma = beta, gain_l, gamma
+        self.h_bound, self.theta_bound = h_bound, theta_bound
+        self.h = np.zeros((horizon, n))
+        self.theta = np.tile(theta0, (horizon, 1))
+        self.s = np.zeros((horizon, n))
+        self.y = np.zeros((horizon, n))
+        # per-step feedback gain β·L (Γ·Y² is added per sample where Γ ≠ 0)
+        self._bl = beta * gain_l
+        self._bg = beta * gamma
+        self._param = bool(np.any(gamma))
+
+    def control(self, k: int, s: np.ndarray, y: np.ndarray) -> np.ndarray:
+        self.s[k] = s
+        self.y[k] = y
+        gain = self._bl + self._bg * y * y if self._param else self._bl
+        return self.theta[k] * y + gain * s + self.h[k]
+
+    def learn(self) -> None:
+        self.h, self.theta = sliding_ilc_update(self.h, self.theta, self.s, self.y, self.beta,
+                                                self.gain_l, self.gamma, self.h_bound,
+                                                self.theta_bound)
+
+
+class _RotorPolicy(ILCPolicy):
+    """Shared by both plants: the nominal mixer and its rotor range."""
+
+    plant = "qdrone"
+
+    def __init__(self, gains, horizon: int, action_spec):
+        super().__init__(horizon, action_spec)
+        self.gains = gains
+        self.learning = gains.learning
+        self.allocation, self.allocation_inv = nominal_mixer(self.plant)
+        self._lo = np.array(self.lower, dtype=float)
+        self._hi = np.array(self.upper, dtype=float)
+
+    def _attitude_loop(self, g) -> _SlidingILC:
+        param = g.parameter_learning
+        zero = np.zeros(3)
+        return _SlidingILC(
+            self.horizon, np.array([g.ixx, g.iyy, g.izz]), g.beta,
+            np.array([g.l_att, g.l_att, g.l_yaw]),
+            np.full(3, g.gamma_att) if param else zero,
+            np.array([g.h_bound_att, g.h_bound_att, g.h_bound_yaw]),
+            np.full(3, g.theta_bound_att))
+
+    def signal_names(self):
+        return ("s",)
+
+
+class GimbalILCPolicy(_RotorPolicy):
+    """Attitude loop alone on the gimbal: roll and yaw tracked, pitch torque 0 (the gimbal
+    has no pitch joint), collective thrust held at the nominal m̂·g. Records ``s``
+    (roll, yaw)."""
+
+    plant = "gimbal"
+
+    def __init__(self, gains: GimbalILCGains, horizon: int, action_spec):
+        super().__init__(gains, horizon, action_spec)
+        self.attitude = self._attitude_loop(gains)
+        self._alpha = np.array([gains.alpha_att, gains.alpha_att, gains.alpha_yaw])
+        self._thrust = gains.mass * GRAVITY
+        self._u = np.zeros(4)
+
+    def act(self, k, observation):
+        name = type(self).__name__
+        e2 = require(observation, "error", name)            # (roll, yaw)
+        ed2 = require(observation, "error_rate", name)
+        acc2 = require(observation, "reference_accel", name)
+        e = np.array([e2[0], 0.0, e2[1]])
+        ed = np.array([ed2[0], 0.0, ed2[1]])
+        s = ed + self._alpha * e
+        y = np.array([acc2[0], 0.0, acc2[1]]) + self._alpha * ed
+        tau = self.attitude.control(k, s, y)
+        u = self._u
+        u[0] = self._thrust
+        u[1] = tau[0]
+        u[2] = 0.0
+        u[3] = tau[2]
+        return mix(u, self.allocation_inv, self._lo, self._hi), {"s": s[::2]}
+
+    def learn(self, record):
+        self.attitude.learn()
+
+
+class DroneILCPolicy(_RotorPolicy):
+    """Position loop → (U₁, φ_c, θ_c), attitude loop → (τ_x, τ_y, τ_z), mixer → rotors.
+    Records ``s`` on the output channels (x, y, z, yaw)."""
+
+    plant = "qdrone"
+
+    def __init__(self, gains: DroneILCGains, horizon: int, action_spec):
+        super().__init__(gains, horizon, action_spec)
+        g = gains
+        zero = np.zeros(3)
+        self.position = _SlidingILC(
+            self.horizon, np.full(3, g.mass), g.beta,
+            np.array([g.l_xy, g.l_xy, g.l_z]),
+            np.full(3, g.gamma_pos) if g.parameter_learning else zero,
+            np.array([g.h_bound_xy, g.h_bound_xy, g.h_bound_z]),
+            np.full(3, g.theta_bound_pos))
+        self.attitude = self._attitude_loop(g)
+        self._alpha_p = np.array([g.alpha_xy, g.alpha_xy, g.alpha_z])
+        self._alpha_a = np.array([g.alpha_att, g.alpha_att, g.alpha_yaw])
+        self._gravity = np.array([0.0, 0.0, GRAVITY])
+        self._fz_min = 0.1 * g.mass * GRAVITY
+        self._u = np.zeros(4)
+
+    def act(self, k, observation):
+        name = type(self).__name__
+        g = self.gains
+        err = require(observation, "error", name)            # (x, y, z, yaw)
+        err_rate = require(observation, "error_rate", name)
+        acc = require(observation, "reference_accel", name)
+        roll, pitch, yaw = require(observation, "euler", name)
+        rates = require(observation, "euler_rates", name)
+
+        # position loop: desired world force F (N)
+        ed_p = err_rate[:3]
+        s_p = ed_p + self._alpha_p * err[:3]
+        y_p = acc[:3] + self._alpha_p * ed_p + self._gravity
+        fx, fy, fz = self.position.control(k, s_p, y_p)
+        fz = max(fz, self._fz_min)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        fxb = cy * fx + sy * fy                     # F in the yaw frame
+        fyb = -sy * fx + cy * fy
+        lim = g.tilt_limit
+        pitch_c = min(max(math.atan2(fxb, fz), -lim), lim)
+        roll_c = min(max(math.atan2(-fyb, math.hypot(fxb, fz)), -lim), lim)
+        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        b3x = cy * sp * cr + sy * sr                # measured body z axis (eq. 4.1)
+        b3y = sy * sp * cr - cy * sr
+        b3z = cp * cr
+        thrust = max(fx * b3x + fy * b3y + fz * b3z, 0.0)
+
+        # attitude loop: torques about the body axes (N·m)
+        e_a = np.array([roll_c - roll, pitch_c - pitch, err[3]])
+        ed_a = np.array([-rates[0], -rates[1], err_rate[3]])
+        s_a = ed_a + self._alpha_a * e_a
+        y_a = np.array([0.0, 0.0, acc[3]]) + self._alpha_a * ed_a
+        tau = self.attitude.control(k, s_a, y_a)
+
+        u = self._u
+        u[0] = thrust
+        u[1:] = tau
+        s_out = np.concatenate((s_p, s_a[2:]))      # a fresh array: the runner keeps it
+        return mix(u, self.allocation_inv, self._lo, self._hi), {"s": s_out}
+
+    def learn(self, record):
+        self.position.learn()
+        if self.gains.learn_attitude:
+            self.attitude.learn()

@@ -1,0 +1,69 @@
+"""Regression tests on convergence: every (task, controller) with an [expect] table.
+
+Slow (they run whole ILC runs) and run in CI. Failure messages name the pair, the
+iteration reached and the bound (``ilc_mj.testing.assert_converges``).
+"""
+
+from functools import cache
+
+import numpy as np
+import pytest
+
+from ilc_mj.config import load_task, task_names
+from ilc_mj.runner import run_controller
+from ilc_mj.testing import assert_converges, assert_monotone
+
+PINNED = [(task, name) for task in task_names()
+          for name, ctrl in load_task(task).controllers.items() if ctrl.expect is not None]
+
+
+@cache
+def pinned_run(task: str, controller: str):
+    return assert_converges(task, controller)
+
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.mark.parametrize("task, controller", PINNED, ids=[f"{t}:{c}" for t, c in PINNED])
+def test_converges_within_its_pinned_iteration(task, controller):
+    pinned_run(task, controller)
+
+
+@pytest.mark.parametrize("task, controller", [
+    p for p in PINNED if load_task(p[0]).controllers[p[1]].expect.monotone_iterations],
+    ids=lambda x: str(x))
+def test_max_error_decreases_over_the_first_iterations(task, controller):
+    # PD-type ILC: |1 − Γ·P(jω)(jω − R)| < 1 above 0.15 rad/s for the SRV02, and the
+    # adaptive law's Lyapunov argument (thesis eq. 3.55): both must improve every trial
+    # until they reach the noise floor.
+    expect = load_task(task).controllers[controller].expect
+    assert_monotone(pinned_run(task, controller), expect.monotone_iterations)
+
+
+def test_table_3_2_pd_type_has_no_response_in_trial_1():
+    run = pinned_run("srv02_rigid/sine", "pd")
+    assert np.max(np.abs(run.y[0])) < 0.01 * np.max(np.abs(run.y_d[0])), "PD trial 1 moved"
+    assert run.converged_at <= 10 and np.degrees(run.max_error[9, 0]) <= 0.6
+
+
+def test_table_3_2_adaptive_tracks_in_trial_1_and_beats_pd():
+    adaptive = pinned_run("srv02_rigid/sine", "adaptive")
+    pd = pinned_run("srv02_rigid/sine", "pd")
+    assert adaptive.max_error[0, 0] < 0.5 * np.max(np.abs(adaptive.y_d[0])), "no tracking in trial 1"
+    assert adaptive.converged_at <= 9 and np.degrees(adaptive.max_error[8, 0]) < 0.35
+    assert adaptive.converged_at < pd.converged_at, (adaptive.converged_at, pd.converged_at)
+
+
+def test_feedback_alone_does_not_converge():
+    run = run_controller(load_task("srv02_rigid/sine"), "adaptive_off", iterations=2)
+    assert run.converged_at is None and np.array_equal(run.max_error[0], run.max_error[1])
+
+
+def test_p_type_on_the_angle_does_not_converge():
+    # A documented limitation, pinned: with P(s) = K/(s(τs+1)) from volts to angle,
+    # |1 − p·P(jω)| > 1 at low frequency for every p > 0, so P-type ILC (eq. 2.4) grows
+    # the slow part of the error. If this starts converging, the model or law changed.
+    run = run_controller(load_task("srv02_rigid/sine_realistic"), "p", iterations=4)
+    assert run.converged_at is None
+    assert run.max_error[1, 0] > run.max_error[0, 0]
