@@ -1,4 +1,4 @@
-"""Command line: ``ilc-mj list | run``.
+"""Command line: ``ilc-mj list | run | bench | compare | report``.
 
 ``main(argv) -> int`` never lets a user error escape as a traceback: an
 :class:`~ilc_mj.errors.IlcError` (bad task file, unknown name, bad override) prints one
@@ -167,8 +167,22 @@ def _cmd_run(args) -> int:
 
     iterations = args.iterations or spec.controllers[args.controller].iterations
     bar = Progress(iterations, f"{spec.name} {args.controller}", args.quiet)
-    run = run_controller(spec, args.controller, iterations,
-                         on_trial=lambda r: bar.update(note=f"max|e| {_last_max(r)}"))
+    live = _live_recording(args, spec)  # None unless --rrd / --spawn / --connect
+
+    def on_trial(r) -> None:
+        bar.update(note=f"max|e| {_last_max(r)}")
+        if live is not None:
+            live.on_trial(r)
+
+    run = None
+    try:
+        run = run_controller(spec, args.controller, iterations, on_trial=on_trial,
+                             env=None if live is None else live.env)
+    finally:
+        if live is not None:
+            rrd = live.close(run, keep=run is not None)
+            if rrd is not None and not args.quiet:
+                print(f"recording {rrd}")
     if not args.quiet:
         print(f"{spec.name} · {args.controller} ({run.law}) · {run.iterations} iterations")
     print(format_iteration_table(run))
@@ -179,6 +193,43 @@ def _cmd_run(args) -> int:
     if not args.quiet:
         print(f"saved {path} and {path.with_suffix('.npz').name}")
     return 0 if run.status == "complete" else (130 if run.status == "interrupted" else 1)
+
+
+def _live_recording(args, spec):
+    """Returns an ``rrlog.LiveRun`` for ``--rrd FILE`` / ``--spawn`` / ``--connect``."""
+    if not (args.rrd or args.spawn or args.connect is not None):
+        return None
+    from ilc_mj.rrlog import LiveRun
+
+    return LiveRun(spec, args.controller, path=args.rrd, spawn=args.spawn,
+                   connect=None if args.connect is None else (args.connect or ""))
+
+
+def _cmd_bench(args) -> int:
+    from ilc_mj.bench import cmd_bench
+
+    return cmd_bench(args)
+
+
+def _cmd_compare(args) -> int:
+    from ilc_mj.bench import cmd_compare
+
+    return cmd_compare(args)
+
+
+def _cmd_report(args) -> int:
+    from ilc_mj.bench import cmd_report
+
+    return cmd_report(args)
+
+
+def _add_sink(parser: argparse.ArgumentParser, what: str) -> None:
+    sink = parser.add_mutually_exclusive_group()
+    sink.add_argument("--rrd", metavar="FILE", help=f"write {what} to this .rrd file")
+    sink.add_argument("--spawn", action="store_true", help=f"stream {what} to a new viewer")
+    sink.add_argument("--connect", nargs="?", const="", metavar="ADDR",
+                      help=f"stream {what} to a running viewer (default "
+                      "rerun+http://127.0.0.1:9876/proxy)")
 
 
 def _last_max(run) -> str:
@@ -201,7 +252,52 @@ def build_parser() -> argparse.ArgumentParser:
                        help="override a gain (gamma=0.5) or a task key (deadzone.b_r=0.3)")
     p_run.add_argument("--out", help="directory for the saved run (default results/runs)")
     p_run.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    _add_sink(p_run, "a rerun recording of the run, trial by trial")
     p_run.set_defaults(func=_cmd_run)
+
+    p_bench = sub.add_parser("bench", help="the benchmark: every task and controller, "
+                             "headless, in parallel; results, recording and report")
+    p_bench.add_argument("--quick", action="store_true",
+                         help="a first look: 3 iterations of a few tasks (< 30 s)")
+    p_bench.add_argument("--out", metavar="DIR", help="results directory "
+                         "(default results/<YYYYmmdd-HHMMSS>)")
+    p_bench.add_argument("--resume", metavar="DIR",
+                         help="finish the jobs of an interrupted bench in DIR")
+    p_bench.add_argument("--tasks", action="append", metavar="A,B",
+                         help="only these tasks (names or patterns: qdrone/*)")
+    p_bench.add_argument("--controllers", action="append", metavar="A,B",
+                         help="only these controllers (names or patterns)")
+    p_bench.add_argument("--iterations", "-k", type=int,
+                         help="trials per run (default: each controller's)")
+    p_bench.add_argument("--set", action="append", metavar="KEY=VALUE",
+                         help="override a task key (horizon_steps=200) or a gain, every task")
+    p_bench.add_argument("--jobs", "-j", type=int, metavar="N",
+                         help="worker processes (default: the number of cores)")
+    p_bench.add_argument("--quiet", "-q", action="store_true",
+                         help="no progress; print only the results directory")
+    p_bench.set_defaults(func=_cmd_bench)
+
+    p_cmp = sub.add_parser("compare", help="controllers of one task: one table, one figure, "
+                           "one recording")
+    p_cmp.add_argument("task", help="catalogue name (srv02_rigid/sine)")
+    p_cmp.add_argument("--controllers", "-c", action="append", metavar="A,B",
+                       help="controllers to compare (default: all of the task's)")
+    p_cmp.add_argument("--iterations", "-k", type=int, help="trials per run")
+    p_cmp.add_argument("--set", action="append", metavar="KEY=VALUE",
+                       help="override a task key or a gain of every compared controller")
+    p_cmp.add_argument("--out", metavar="DIR",
+                       help="results directory (default results/compare-<task>-<time>)")
+    p_cmp.add_argument("--jobs", "-j", type=int, metavar="N", help="worker processes")
+    p_cmp.add_argument("--quiet", "-q", action="store_true", help="no progress")
+    _add_sink(p_cmp, "the recording")
+    p_cmp.set_defaults(func=_cmd_compare)
+
+    p_rep = sub.add_parser("report", help="rebuild report.md and figures from saved results")
+    p_rep.add_argument("results", metavar="RESULTS_DIR", help="a bench or compare directory")
+    p_rep.add_argument("--recording", action="store_true",
+                       help="also rebuild recording.rrd")
+    p_rep.add_argument("--quiet", "-q", action="store_true", help="print only the path")
+    p_rep.set_defaults(func=_cmd_report)
     return parser
 
 

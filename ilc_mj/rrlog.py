@@ -476,13 +476,12 @@ def _log_geoms(stream: rr.RecordingStream, path: str, g: SceneGeometry, body: in
 
 # --- blueprints ------------------------------------------------------------------------------
 
-def run_blueprint(run: Run, shown: Sequence[int] | None = None,
-                  scene: bool = True) -> rrb.Container:
-    """Returns the layout of one run: scene and per-iteration metrics on the left;
-    tracking, error, input (and signals) at trials ``shown`` (default 1, 2, last) on the
+def run_blueprint(task: str, controller: str, shown: Sequence[int],
+                  signals: Sequence[str] = (), scene: bool = True) -> rrb.Container:
+    """Returns the layout of one run: scene, per-iteration metrics and summary on the
+    left; tracking, error, input (and controller signals) at trials ``shown`` on the
     right."""
-    p = entity_prefix(run.task, run.controller)
-    shown = list(shown) if shown is not None else list(scene_trials(run.iterations))
+    p = entity_prefix(task, controller)
     first = shown[0] if shown else 1
 
     def trials(name: str, with_ref: bool = False) -> list[str]:
@@ -492,23 +491,68 @@ def run_blueprint(run: Run, shown: Sequence[int] | None = None,
     right = [rrb.TimeSeriesView(origin=p, contents=trials("y", True), name="tracking y_d, y"),
              rrb.TimeSeriesView(origin=p, contents=trials("e"), name="error e"),
              rrb.TimeSeriesView(origin=p, contents=trials("u"), name="input u")]
-    for name in run.signals:
-        right.append(rrb.TimeSeriesView(origin=p, contents=trials(name), name=f"signal {name}"))
+    right += [rrb.TimeSeriesView(origin=p, contents=trials(name), name=f"signal {name}")
+              for name in signals]
     left: list[Any] = []
     if scene:
         left.append(rrb.Spatial3DView(origin=f"{p}/scene", name="scene"))
     left.append(rrb.TimeSeriesView(origin=f"{p}/metrics", name="per iteration"))
     left.append(rrb.TextDocumentView(origin=f"{p}/info", name="summary"))
-    return rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 2, 1][:len(left)]),
-                          rrb.Vertical(*right), column_shares=[2, 3],
-                          name=f"{run.task} · {run.controller}")
+    shares = [3, 2, 1] if scene else [2, 1]
+    return rrb.Horizontal(rrb.Vertical(*left, row_shares=shares), rrb.Vertical(*right),
+                          column_shares=[2, 3], name=f"{task} · {controller}")
 
 
 def blueprint(runs: Iterable[Run], scene: bool = True) -> rrb.Blueprint:
-    """Returns the layout of a recording: one tab per run, the ``sim_time`` timeline."""
-    tabs = [run_blueprint(r, scene=scene) for r in runs]
+    """Returns the layout of a recording: one tab per run (trials 1, 2 and last shown),
+    the ``sim_time`` timeline selected."""
+    tabs = [run_blueprint(r.task, r.controller, scene_trials(r.iterations), tuple(r.signals),
+                          scene) for r in runs]
+    return _wrap(tabs)
+
+
+def _wrap(tabs: Sequence[rrb.Container]) -> rrb.Blueprint:
     body = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs)
     return rrb.Blueprint(body, rrb.TimePanel(timeline="sim_time"), collapse_panels=False)
+
+
+class LiveRun:
+    """Logs a run trial by trial while it runs (``ilc-mj run --rrd/--spawn/--connect``).
+
+    Pass :attr:`env` (the task's environment wrapped in a :class:`SceneRecorder` that
+    keeps every trial) and :meth:`on_trial` to ``run_controller``; :meth:`close` at the
+    end (an ``.rrd`` is renamed into place only then).
+    """
+
+    def __init__(self, spec, controller: str, *, path: str | Path | None = None,
+                 spawn: bool = False, connect: str | None = None, recording_id: str = ""):
+        import ilc_mj
+
+        self.env = SceneRecorder(ilc_mj.make(spec), trials=None)
+        self.task, self.controller = spec.name, controller
+        self.recording = Recording(recording_id or f"{spec.name}/{controller}", path=path,
+                                   spawn=spawn, connect=connect)
+        self.logger: RunLogger | None = None
+        self.logged = 0
+
+    def on_trial(self, run: Run) -> None:
+        """Logs the trials of ``run`` not logged yet (called after every trial)."""
+        if self.logger is None:
+            self.logger = RunLogger(self.recording.stream, run, self.env.geometry)
+        for trial in range(self.logged + 1, run.iterations + 1):
+            self.logger.log_trial(run, trial, self.env.poses(trial))
+            self.logged = trial
+        shown = [i for i in (1, 2, run.iterations) if i <= run.iterations]
+        self.recording.send_blueprint(_wrap([run_blueprint(
+            self.task, self.controller, sorted(set(shown)), tuple(run.signals))]))
+
+    def close(self, run: Run | None = None, keep: bool = True) -> Path | None:
+        """Logs the run's summary and closes the recording; returns the ``.rrd`` path."""
+        if run is not None:
+            if self.logger is None:
+                self.logger = RunLogger(self.recording.stream, run, self.env.geometry)
+            self.logger.log_info(run)
+        return self.recording.close(keep=keep)
 
 
 def write_recording(path: str | Path, runs: Sequence[tuple[Run, Scene | None]],

@@ -33,32 +33,48 @@ def _trial(env, policy, horizon: int, keys: tuple[str, str, str], limit: float,
            signal_names: tuple[str, ...]):
     ref_key, out_key, err_key = keys
     time_step = env.reset()
-    rows: dict[str, list[np.ndarray]] = {"y_d": [], "y": [], "e": [], "u": [], "t": []}
-    signals: dict[str, list[np.ndarray]] = {name: [] for name in signal_names}
+    obs = time_step.observation
+    has_out, has_ref, has_err = out_key in obs, ref_key in obs, err_key in obs
+    rows: dict[str, list] = {"y_d": [], "y": [], "e": [], "u": [], "t": []}
+    signals: dict[str, list] = {name: [] for name in signal_names}
+    dt = env.control_timestep()
+    # The per-step loop only collects references to the observation's arrays (fresh
+    # every step); conversion and the divergence check happen once per trial.
     for k in range(horizon):
         if time_step.last():
             raise RuntimeError(f"the environment ended its episode after {k} of {horizon} steps")
         obs = time_step.observation
-        if out_key in obs:
-            y = _as_vector(obs[out_key])
-            if not np.all(np.isfinite(y)) or np.any(np.abs(y) > limit):
-                raise FloatingPointError(f"output {y.tolist()} at step {k}")
-            rows["y"].append(y)
-            y_d = _as_vector(obs[ref_key]) if ref_key in obs else np.zeros_like(y)
-            rows["y_d"].append(y_d)
-            rows["e"].append(_as_vector(obs[err_key]) if err_key in obs else y_d - y)
-        rows["t"].append(float(obs["time"][0]) if "time" in obs else k * env.control_timestep())
+        if has_out:
+            rows["y"].append(obs[out_key])
+            if has_ref:
+                rows["y_d"].append(obs[ref_key])
+            if has_err:
+                rows["e"].append(obs[err_key])
+        rows["t"].append(obs["time"][0] if "time" in obs else k * dt)
         action = policy(time_step)
-        rows["u"].append(_as_vector(action))
-        last = getattr(policy, "last_signals", {})
-        for name in signal_names:
-            signals[name].append(_as_vector(last[name]))
+        rows["u"].append(action)
+        if signal_names:
+            last = policy.last_signals
+            for name in signal_names:
+                signals[name].append(last[name])
         time_step = env.step(action)
-    obs = time_step.observation
-    if out_key in obs and not np.all(np.isfinite(_as_vector(obs[out_key]))):
-        raise FloatingPointError(f"output {obs[out_key]} at the end of the trial")
-    return ({k: np.asarray(v) for k, v in rows.items()},
-            {k: np.asarray(v) for k, v in signals.items()})
+    out = {key: np.asarray(v, dtype=float).reshape(len(v), -1) for key, v in rows.items()
+           if key != "t" and v}
+    out["t"] = np.asarray(rows["t"], dtype=float)
+    if has_out:
+        y = out["y"]
+        bad = ~np.isfinite(y) | (np.abs(y) > limit)
+        final = _as_vector(time_step.observation[out_key])
+        if np.any(bad):
+            k = int(np.flatnonzero(np.any(bad, axis=1))[0])
+            raise FloatingPointError(f"output {y[k].tolist()} at step {k}")
+        if not np.all(np.isfinite(final)):
+            raise FloatingPointError(f"output {final.tolist()} at the end of the trial")
+        if not has_ref:
+            out["y_d"] = np.zeros_like(y)
+        if not has_err:
+            out["e"] = out["y_d"] - y
+    return out, {k: np.asarray(v, dtype=float).reshape(len(v), -1) for k, v in signals.items()}
 
 
 def run_trials(env, policy, iterations: int, *, horizon: int | None = None,
@@ -86,7 +102,7 @@ def run_trials(env, policy, iterations: int, *, horizon: int | None = None,
 
     def build() -> Run:
         def stack(key, width):
-            if per_trial and per_trial[0][key].size:
+            if per_trial and key in per_trial[0]:
                 return np.stack([r[key] for r in per_trial])
             return np.zeros((len(per_trial), horizon, width))
         n_out = len(outputs)

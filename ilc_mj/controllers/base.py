@@ -47,25 +47,33 @@ class ILCPolicy:
         if self._k >= self.horizon:
             raise RuntimeError(f"{type(self).__name__}: more than {self.horizon} steps in one trial")
         obs = time_step.observation
-        action, signals = self.act(self._k, obs)
-        action = np.clip(np.asarray(action, dtype=float).reshape(self.n_actions),
-                         self.lower, self.upper)
-        self._store("u", action)
+        k = self._k
+        action, signals = self.act(k, obs)
+        action = np.minimum(np.maximum(np.asarray(action, dtype=float).reshape(self.n_actions),
+                                       self.lower), self.upper)
+        if k == 0:
+            self._record = self._allocate(action, obs, signals)
+        record = self._record
+        record["u"][k] = action
         for key in ("error", "error_rate"):
-            if key in obs:
-                self._store(key, np.asarray(obs[key], dtype=float))
+            if key in record:
+                record[key][k] = obs[key]
         for key, value in signals.items():
-            self._store(key, np.atleast_1d(np.asarray(value, dtype=float)))
+            record[key][k] = value
         self.last_signals = signals
         self._pending = True
-        self._k += 1
+        self._k = k + 1
         return action
 
-    def _store(self, key: str, value: np.ndarray) -> None:
-        buf = self._record.get(key)
-        if buf is None or buf.shape[1:] != value.shape:
-            buf = self._record[key] = np.zeros((self.horizon, *value.shape))
-        buf[self._k] = value
+    def _allocate(self, action, obs, signals) -> dict[str, np.ndarray]:
+        """Returns zeroed (N, channels) buffers for the trial record."""
+        record = {"u": np.zeros((self.horizon, action.size))}
+        for key in ("error", "error_rate"):
+            if key in obs:
+                record[key] = np.zeros((self.horizon, np.size(obs[key])))
+        for key, value in signals.items():
+            record[key] = np.zeros((self.horizon, np.size(value)))
+        return record
 
     # learning --------------------------------------------------------------------------
     def trial_record(self) -> dict[str, np.ndarray]:

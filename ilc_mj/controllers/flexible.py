@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ilc_mj.controllers.base import ILCPolicy, require
-from ilc_mj.deadzone import deadzone_inverse, smooth_inverse, smooth_weights
+from ilc_mj.deadzone import deadzone_inverse
 from ilc_mj.schema import bounds
 
 INVERSES = ("smooth", "none", "exact")
@@ -50,6 +50,11 @@ N_THETA = 6  # [J, B, M_θp | M_pp, η₁, k_p], see the module docstring
 
 
 # --- pure laws -------------------------------------------------------------------------
+# Scalar (float / tuple) functions: the policy calls them at every 2 ms control step, where
+# numpy's per-call overhead on 1–6-element arrays would cost more than the physics.
+
+Vec = tuple[float, ...]
+
 
 def reference_velocity(e, e_dot, ref_rate, ref_accel, lam: float):
     """Returns (θ̇_r, θ̈_r) of eq. 3.74 in the suite's sign: θ̇_r = θ̇_d + λe, θ̈_r = θ̈_d + λė.
@@ -60,58 +65,74 @@ def reference_velocity(e, e_dot, ref_rate, ref_accel, lam: float):
 
 
 def sliding_s(e, e_dot, lam: float):
-    """Returns s = θ̇ − θ̇_r = −(ė + λe) (eq. 3.76, thesis sign), rad/s."""
+    """Returns s = θ̇ − θ̇_r = −(ė + λe) (eq. 3.76, thesis sign), rad/s; scalars or arrays."""
     return -(e_dot + lam * e)
 
 
-def p_reference_accel(p_dot_r: float, p: float, r: float, w_p: float, theta: np.ndarray,
+def p_reference_accel(p_dot_r: float, p: float, r: float, w_p: float, theta: Vec,
                       alpha: float, eps: float) -> float:
     """Returns p̈_r from eq. 3.75 solved for it (our reduced Y_p = [p̈_r, ṗ_r, p]):
 
     Θ̂₄ p̈_r + Θ̂₅ ṗ_r + Θ̂₆ p = α·tanh(r) + ŵ_p,  r = ṗ − ṗ_r  (m/s², p in m).
-    Θ̂₄ is kept ≥ ``eps`` by eq. 3.82; the division uses max(Θ̂₄, eps).
+    Θ̂₄ is kept ≥ ε by eq. 3.82; the division uses max(Θ̂₄, ε).
     """
     return (alpha * math.tanh(r) + w_p - theta[4] * p_dot_r - theta[5] * p) / max(theta[3], eps)
 
 
 def regressors(th_dd_r: float, th_dot_r: float, p_dd_r: float, p_dot_r: float,
-               p: float, out: np.ndarray | None = None) -> np.ndarray:
-    """Returns Y (2, 6): row 0 Y_θ = [θ̈_r, θ̇_r, p̈_r, 0, 0, 0], row 1 Y_p = [0, 0, 0, p̈_r, ṗ_r, p]."""
-    y = np.zeros((2, N_THETA)) if out is None else out
-    y[0, 0], y[0, 1], y[0, 2] = th_dd_r, th_dot_r, p_dd_r
-    y[1, 3], y[1, 4], y[1, 5] = p_dd_r, p_dot_r, p
-    return y
+               p: float) -> tuple[Vec, Vec]:
+    """Returns (Y_θ, Y_p), each (6,): Y_θ = [θ̈_r, θ̇_r, p̈_r, 0, 0, 0],
+    Y_p = [0, 0, 0, p̈_r, ṗ_r, p] (our reduced regressor of eq. 3.60/3.78)."""
+    return (th_dd_r, th_dot_r, p_dd_r, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, p_dd_r, p_dot_r, p)
 
 
-def tracking_torque(s: float, y_theta: np.ndarray, theta: np.ndarray, w_theta: float,
-                    mu: float, beta: float) -> float:
+def tracking_torque(s: float, y_theta: Vec, theta: Vec, w_theta: float, mu: float,
+                    beta: float) -> float:
     """Returns the desired actuator output u_d = −μ tanh(βs) + Y_θ Θ̂ − ŵ_θ (eq. 3.79), V."""
-    return -mu * math.tanh(beta * s) + float(y_theta @ theta) - w_theta
+    return -mu * math.tanh(beta * s) + sum(a * b for a, b in zip(y_theta, theta)) - w_theta
 
 
-def theta_rate(theta: np.ndarray, y: np.ndarray, s: float, r: float, gamma: float,
-               eps: float, eps1: float) -> np.ndarray:
+def theta_rate(theta: Vec, y_theta: Vec, y_p: Vec, s: float, r: float, gamma: float,
+               eps: float, eps1: float) -> Vec:
     """Returns Θ̂̇ of eq. 3.82: Θ_u = −(Y_θᵀ s + Y_pᵀ r), and per entry j
     γ·Θ_u,j if Θ̂_j ≥ ε, else γ·√(Θ_u,j² + ε₁) (which pushes Θ̂_j back above ε)."""
-    theta_u = -(y[0] * s + y[1] * r)
-    return np.where(theta >= eps, gamma * theta_u, gamma * np.sqrt(theta_u * theta_u + eps1))
+    out = []
+    for th, a, b in zip(theta, y_theta, y_p):
+        u = -(a * s + b * r)
+        out.append(gamma * u if th >= eps else gamma * math.sqrt(u * u + eps1))
+    return tuple(out)
 
 
-def psi_bar(u_d, v, eps0: float) -> np.ndarray:
-    """Returns ψ̄ = [−φ_r v, φ_r, −φ_l v, φ_l] of eq. 3.72 (φ of eq. 3.64 at u_d), (4,) or (..., 4)."""
-    phi_r, phi_l = smooth_weights(u_d, eps0)
-    v = np.asarray(v, dtype=float)
-    return np.stack([-phi_r * v, phi_r, -phi_l * v, phi_l], axis=-1)
+def theta_step(theta: Vec, rate: Vec, dt: float, bound: float) -> Vec:
+    """Returns Θ̂ + Δ·Θ̂̇ (explicit Euler over one control step Δ, s), clipped to [0, bound]."""
+    return tuple(min(max(th + dt * d, 0.0), bound) for th, d in zip(theta, rate))
 
 
-def xi_rate(u_d: float, v: float, s: float, gamma_dz: float, eps0: float) -> np.ndarray:
-    """Returns ξ̂̇ = −Γ ψ̄ s (eq. 3.73), (4,): [m̂_r, m̂_r b̂_r, m̂_l, m̂_l b̂_l] per s."""
-    return -gamma_dz * s * psi_bar(u_d, v, eps0)
+def smooth_inverse_scalar(u_d: float, xi: Vec, eps0: float) -> float:
+    """Returns v = φ_r (u_d + m̂_r b̂_r)/m̂_r + φ_l (u_d + m̂_l b̂_l)/m̂_l (eqs. 3.63–3.64),
+    the scalar twin of :func:`ilc_mj.deadzone.smooth_inverse`; V."""
+    phi_r = 0.5 * (1.0 + math.tanh(u_d / eps0))
+    return phi_r * (u_d + xi[1]) / xi[0] + (1.0 - phi_r) * (u_d + xi[3]) / xi[2]
 
 
-def project_xi(xi: np.ndarray, m_min: float, m_max: float, mb_max: float) -> np.ndarray:
-    """Returns ξ̂ clipped to m̂ ∈ [m_min, m_max], 0 ≤ m̂_r b̂_r ≤ mb_max, −mb_max ≤ m̂_l b̂_l ≤ 0."""
-    return np.clip(xi, (m_min, 0.0, m_min, -mb_max), (m_max, mb_max, m_max, 0.0))
+def psi_bar(u_d: float, v: float, eps0: float) -> Vec:
+    """Returns ψ̄ = [−φ_r v, φ_r, −φ_l v, φ_l] of eq. 3.72 (φ of eq. 3.64 at u_d)."""
+    phi_r = 0.5 * (1.0 + math.tanh(u_d / eps0))
+    phi_l = 1.0 - phi_r
+    return (-phi_r * v, phi_r, -phi_l * v, phi_l)
+
+
+def xi_step(xi: Vec, u_d: float, v: float, s: float, gamma_dz: float, eps0: float, dt: float,
+            m_min: float, m_max: float, mb_max: float) -> Vec:
+    """Returns ξ̂ after one control step Δ of ξ̂̇ = −Γ ψ̄ s (eq. 3.73, explicit Euler),
+    projected onto m̂ ∈ [m_min, m_max], 0 ≤ m̂_r b̂_r ≤ mb_max, −mb_max ≤ m̂_l b̂_l ≤ 0.
+
+    ξ̂ = [m̂_r, m̂_r b̂_r, m̂_l, m̂_l b̂_l]; v is the command actually sent (V).
+    """
+    k = -gamma_dz * s * dt
+    a, b, c, d = (x + k * p for x, p in zip(xi, psi_bar(u_d, v, eps0)))
+    return (min(max(a, m_min), m_max), min(max(b, 0.0), mb_max),
+            min(max(c, m_min), m_max), min(max(d, -mb_max), 0.0))
 
 
 def learn_disturbance(w: np.ndarray, sliding: np.ndarray, phi: float, bound: float) -> np.ndarray:
@@ -184,8 +205,8 @@ class FlexibleAdaptivePolicy(ILCPolicy):
     (eq. 3.73) advance one step. Between trials ŵ_θ += φ s, ŵ_p += φ r (eqs. 3.80–3.81);
     Θ̂ and ξ̂ carry over (eq. 3.83). The action is v (V, before the plant's dead-zone).
 
-    Records ``s`` (rad/s), ``r`` (m/s), ``u_d`` (V, the desired actuator output) and
-    ``xi_hat`` (4,). Needs observations error, error_rate, reference_rate,
+    Records ``s`` (rad/s), ``r`` (m/s) and ``u_d`` (V, the desired actuator output);
+    ``history`` keeps Θ̂ and ξ̂ at the end of every trial. Needs observations error, error_rate, reference_rate,
     reference_accel, tip_deflection (p, m), tip_deflection_rate (ṗ, m/s).
     """
 
@@ -197,21 +218,21 @@ class FlexibleAdaptivePolicy(ILCPolicy):
         self.learning = gains.learning
         self.w_theta = np.zeros(self.horizon)
         self.w_p = np.zeros(self.horizon)
-        self.theta = np.full(N_THETA, gains.delta)        # Θ̂₁(0) = δ (eq. 3.83)
-        self.xi = np.array(gains.xi0, dtype=float)
-        self.history: list[dict[str, np.ndarray]] = []     # Θ̂, ξ̂ at the end of each trial
-        self._y = np.zeros((2, N_THETA))
+        self.theta: Vec = (gains.delta,) * N_THETA      # Θ̂₁(0) = δ (eq. 3.83)
+        self.xi: Vec = tuple(float(x) for x in gains.xi0)
+        self.history: list[dict[str, Vec]] = []          # Θ̂, ξ̂ at the end of each trial
+        self._v_lo, self._v_hi = float(self.lower[0]), float(self.upper[0])
         self._p_dot_r = 0.0
-        self._dt: float | None = None
+        self._dt = 0.0
         self._t_prev = 0.0
 
     def signal_names(self):
-        return ("s", "r", "u_d", "xi_hat")
+        return ("s", "r", "u_d")
 
     def _inverse(self, u_d: float) -> float:
         g = self.gains
         if g.inverse == "smooth":
-            return float(smooth_inverse(u_d, self.xi, g.eps0))
+            return smooth_inverse_scalar(u_d, self.xi, g.eps0)
         if g.inverse == "exact":
             return float(deadzone_inverse(u_d, g.oracle_b_r, g.oracle_b_l, g.oracle_m_r,
                                           g.oracle_m_l))
@@ -219,37 +240,38 @@ class FlexibleAdaptivePolicy(ILCPolicy):
 
     def act(self, k, observation):
         g = self.gains
-        name = type(self).__name__
-        t = float(require(observation, "time", name)[0])
         if k == 0:
-            self._p_dot_r = float(require(observation, "tip_deflection_rate", name)[0])
-        elif self._dt is None:
-            self._dt = t - self._t_prev
+            name = type(self).__name__
+            for key in ("error", "error_rate", "reference_rate", "reference_accel",
+                        "tip_deflection", "tip_deflection_rate"):
+                require(observation, key, name)
+            self._p_dot_r = float(observation["tip_deflection_rate"][0])   # r_i(0) = 0
+        t = float(observation["time"][0])
+        if k == 1 and not self._dt:
+            self._dt = t - self._t_prev                  # Δ, the control step (s)
         self._t_prev = t
         e = float(observation["error"][0])
         e_dot = float(observation["error_rate"][0])
         th_dot_r, th_dd_r = reference_velocity(e, e_dot, float(observation["reference_rate"][0]),
                                                float(observation["reference_accel"][0]), g.lam)
         s = sliding_s(e, e_dot, g.lam)
-        p = float(require(observation, "tip_deflection", name)[0])
-        p_dot = float(observation["tip_deflection_rate"][0])
-        r = p_dot - self._p_dot_r
-        p_dd_r = p_reference_accel(self._p_dot_r, p, r, float(self.w_p[k]), self.theta,
-                                   g.alpha, g.eps)
-        y = regressors(th_dd_r, th_dot_r, p_dd_r, self._p_dot_r, p, self._y)
-        u_d = tracking_torque(s, y[0], self.theta, float(self.w_theta[k]), g.mu, g.beta)
+        p = float(observation["tip_deflection"][0])
+        r = float(observation["tip_deflection_rate"][0]) - self._p_dot_r
+        theta = self.theta
+        p_dd_r = p_reference_accel(self._p_dot_r, p, r, float(self.w_p[k]), theta, g.alpha, g.eps)
+        y_theta, y_p = regressors(th_dd_r, th_dot_r, p_dd_r, self._p_dot_r, p)
+        u_d = tracking_torque(s, y_theta, theta, float(self.w_theta[k]), g.mu, g.beta)
         v = self._inverse(u_d)
-        signals = {"s": s, "r": r, "u_d": u_d, "xi_hat": self.xi.copy()}
-        dt = self._dt or 0.0   # the first step of trial 1 has no Δ yet: no adaptation there
+        dt = self._dt        # 0 on the very first step of trial 1: no adaptation there
         if dt:
-            theta = self.theta + dt * theta_rate(self.theta, y, s, r, g.gamma, g.eps, g.eps1)
-            self.theta = np.clip(theta, 0.0, g.theta_bound)
+            self.theta = theta_step(theta, theta_rate(theta, y_theta, y_p, s, r, g.gamma,
+                                                      g.eps, g.eps1), dt, g.theta_bound)
             self._p_dot_r += dt * p_dd_r
             if g.inverse == "smooth":
-                v_sent = min(max(v, float(self.lower[0])), float(self.upper[0]))
-                xi = self.xi + dt * xi_rate(u_d, v_sent, s, g.gamma_dz, g.eps0)
-                self.xi = project_xi(xi, g.m_min, g.m_max, g.mb_max)
-        return np.array([v]), signals
+                v_sent = min(max(v, self._v_lo), self._v_hi)
+                self.xi = xi_step(self.xi, u_d, v_sent, s, g.gamma_dz, g.eps0, dt,
+                                  g.m_min, g.m_max, g.mb_max)
+        return v, {"s": s, "r": r, "u_d": u_d}
 
     def learn(self, record):
         g = self.gains
@@ -258,5 +280,5 @@ class FlexibleAdaptivePolicy(ILCPolicy):
 
     def end_trial(self) -> None:
         if self._pending:
-            self.history.append({"theta": self.theta.copy(), "xi": self.xi.copy()})
+            self.history.append({"theta": self.theta, "xi": self.xi})
         super().end_trial()

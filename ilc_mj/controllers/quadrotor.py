@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+from scipy import signal
 
 from ilc_mj import laws
 from ilc_mj.controllers.base import ILCPolicy, require
@@ -110,13 +111,29 @@ def nominal_mixer(plant: str) -> tuple[np.ndarray, np.ndarray]:
 
 # learning law -------------------------------------------------------------------------
 
+def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, dt: float) -> np.ndarray:
+    """Returns x (N, ch) low-pass filtered along time without phase lag: a 2nd-order
+    Butterworth run forward and backward (the ILC "Q filter"). ``cutoff_hz <= 0``: x."""
+    if cutoff_hz <= 0.0:
+        return x
+    b, a = signal.butter(2, min(cutoff_hz * 2.0 * dt, 0.99))
+    return signal.filtfilt(b, a, x, axis=0, padtype="constant")
+
+
 def sliding_ilc_update(h: np.ndarray, theta: np.ndarray, s: np.ndarray, regressor: np.ndarray,
-                       beta: float, gain_l, gamma, h_bound, theta_bound
+                       beta: float, gain_l, gamma, h_bound, theta_bound, lead: int = 0,
+                       q_cutoff_hz: float = 0.0, dt: float = 0.01
                        ) -> tuple[np.ndarray, np.ndarray]:
     """Memory update of the hierarchical ILC, pointwise in time, one parameter per channel.
 
-    H_{i+1} = Proj(H_i + β·L·s_i) (eqs. 4.13–4.14), Θ̂_{i+1} = Proj(Θ̂_i + β·Γ·Y·s_i)
-    (eqs. 4.26–4.27 with the SPEC's "≥" in the first case; Γ = 0: no parameter learning).
+    H_{i+1} = Proj(Q[H_i + β·L·s_i(· + lead)]) (eqs. 4.13–4.14) and
+    Θ̂_{i+1} = Proj(Q[Θ̂_i + β·Γ·Y·s_i](· + lead)) (eqs. 4.26–4.27 with the SPEC's "≥" in
+    the first case; Γ = 0: no parameter learning). ``lead`` (samples) and the zero-phase
+    low-pass Q (:func:`zero_phase_lowpass`) are our additions, where the thesis leaves the
+    filter open: its continuous-time proof has H act at once, but here H reaches the
+    position through the attitude loop and the 40 ms rotor lag, and without them the
+    update grows the error at the frequencies where that lag passes 90° (seen from
+    iteration 3 on the free-flight tasks). lead = 0 and Q off give the thesis' law.
 
     Args:
       h, theta: H_i and Θ̂_i, (N, ch), input units and parameter units.
@@ -124,10 +141,15 @@ def sliding_ilc_update(h: np.ndarray, theta: np.ndarray, s: np.ndarray, regresso
       regressor: Y per sample and channel, (N, ch).
       beta: β (scalar); gain_l, gamma: L and Γ per channel, (ch,) or scalars.
       h_bound, theta_bound: projection bounds U^b, Θ^b, (ch,) or scalars.
+      lead: samples s_i is advanced by (the last sample held); q_cutoff_hz, dt: Q's
+        cut-off (Hz, ≤ 0: off) and the sample time (s).
     """
-    h_next = laws.project(h + beta * np.asarray(gain_l) * s, h_bound)
-    theta_next = laws.project(theta + beta * np.asarray(gamma) * regressor * s, theta_bound)
-    return h_next, theta_next
+    s_lead = laws.shift_ahead(s, lead)
+    y_lead = laws.shift_ahead(regressor, lead)
+    h_next = zero_phase_lowpass(h + beta * np.asarray(gain_l) * s_lead, q_cutoff_hz, dt)
+    theta_next = zero_phase_lowpass(theta + beta * np.asarray(gamma) * y_lead * s_lead,
+                                    q_cutoff_hz, dt)
+    return laws.project(h_next, h_bound), laws.project(theta_next, theta_bound)
 
 
 def sliding_ilc_control(s: np.ndarray, h: np.ndarray, theta: np.ndarray, regressor: np.ndarray,
@@ -141,6 +163,9 @@ def sliding_ilc_control(s: np.ndarray, h: np.ndarray, theta: np.ndarray, regress
 @dataclass(frozen=True)
 class GimbalILCGains:
     """Attitude-loop ILC (thesis §4.2.1). Units: α in 1/s, L in N·m·s/rad, bounds in N·m.
+
+    ``lead_att`` (s) and ``q_cutoff`` (Hz) are the learning's lead and Q filter
+    (:func:`sliding_ilc_update`); lead 0 and cut-off 0 give the thesis' law.
 
     Nominal model (the controller's own estimates, SPEC §2.3): ``mass`` (kg) sets the
     collective thrust m̂·g the gimbal tasks hold; ``ixx``, ``iyy``, ``izz`` (kg·m²) are Θ̂₁.
@@ -163,13 +188,15 @@ class GimbalILCGains:
     h_bound_yaw: float = field(default=0.1, metadata=bounds(lo=0.0, lo_open=True))
     gamma_att: float = field(default=1.0e-3, metadata=bounds(lo=0.0))
     theta_bound_att: float = field(default=0.1, metadata=bounds(lo=0.0, lo_open=True))
+    lead_att: float = field(default=0.05, metadata=bounds(lo=0.0, doc="learning lead (s)"))
+    q_cutoff: float = field(default=0.5, metadata=bounds(lo=0.0, doc="Q filter (Hz), 0: off"))
 
 
 @dataclass(frozen=True)
 class DroneILCGains(GimbalILCGains):
     """Position loop (§4.2.2) over the attitude loop (§4.2.1). Position units: α in 1/s,
     L in N·s/m, H bounds in N, Γ in kg²/(N·s) (Θ = mass), Θ bound in kg; ``tilt_limit``
-    (rad) bounds the roll/pitch commands. ``learn_attitude = false`` keeps the attitude
+    (rad) bounds the roll/pitch commands; ``lead_pos`` (s) is the position learning's lead. ``learn_attitude = false`` keeps the attitude
     loop pure feedback (the position loop still learns)."""
 
     alpha_xy: float = field(default=1.0, metadata=bounds(lo=0.0, lo_open=True))
@@ -181,6 +208,7 @@ class DroneILCGains(GimbalILCGains):
     gamma_pos: float = field(default=0.02, metadata=bounds(lo=0.0))
     theta_bound_pos: float = field(default=3.0, metadata=bounds(lo=0.0, lo_open=True))
     tilt_limit: float = field(default=0.35, metadata=bounds(lo=0.0, lo_open=True, hi=1.2))
+    lead_pos: float = field(default=0.3, metadata=bounds(lo=0.0, doc="learning lead (s)"))
     learn_attitude: bool = True
 
 
@@ -190,8 +218,10 @@ class _SlidingILC:
     """The memory of one loop: H, Θ̂ and this trial's s and Y, each (N, ch)."""
 
     def __init__(self, horizon: int, theta0: np.ndarray, beta: float, gain_l: np.ndarray,
-                 gamma: np.ndarray, h_bound: np.ndarray, theta_bound: np.ndarray):
+                 gamma: np.ndarray, h_bound: np.ndarray, theta_bound: np.ndarray,
+                 lead_s: float = 0.0, q_cutoff_hz: float = 0.0, dt: float = 0.01):
         n = len(theta0)
+        self.lead_s, self.q_cutoff_hz, self.dt = lead_s, q_cutoff_hz, dt
         self.beta, self.gain_l, self.gamma = beta, gain_l, gamma
         self.h_bound, self.theta_bound = h_bound, theta_bound
         self.h = np.zeros((horizon, n))
@@ -212,7 +242,8 @@ class _SlidingILC:
     def learn(self) -> None:
         self.h, self.theta = sliding_ilc_update(self.h, self.theta, self.s, self.y, self.beta,
                                                 self.gain_l, self.gamma, self.h_bound,
-                                                self.theta_bound)
+                                                self.theta_bound, round(self.lead_s / self.dt),
+                                                self.q_cutoff_hz, self.dt)
 
 
 class _RotorPolicy(ILCPolicy):
@@ -227,6 +258,21 @@ class _RotorPolicy(ILCPolicy):
         self.allocation, self.allocation_inv = nominal_mixer(self.plant)
         self._lo = np.array(self.lower, dtype=float)
         self._hi = np.array(self.upper, dtype=float)
+        self._t0 = 0.0
+        self.dt = 0.01  # s; replaced by the observed control period in the first trial
+
+    def _clock(self, k: int, observation) -> None:
+        """Learns the control period from the first two samples' ``time``."""
+        if k < 2 and "time" in observation:
+            t = float(observation["time"][0])
+            if k == 1:
+                self.dt = t - self._t0
+                for loop in self._loops():
+                    loop.dt = self.dt
+            self._t0 = t
+
+    def _loops(self) -> tuple[_SlidingILC, ...]:
+        return ()
 
     def _attitude_loop(self, g) -> _SlidingILC:
         param = g.parameter_learning
@@ -236,7 +282,7 @@ class _RotorPolicy(ILCPolicy):
             np.array([g.l_att, g.l_att, g.l_yaw]),
             np.full(3, g.gamma_att) if param else zero,
             np.array([g.h_bound_att, g.h_bound_att, g.h_bound_yaw]),
-            np.full(3, g.theta_bound_att))
+            np.full(3, g.theta_bound_att), g.lead_att, g.q_cutoff, self.dt)
 
     def signal_names(self):
         return ("s",)
@@ -265,6 +311,7 @@ class GimbalILCPolicy(_RotorPolicy):
         ed = np.array([ed2[0], 0.0, ed2[1]])
         s = ed + self._alpha * e
         y = np.array([acc2[0], 0.0, acc2[1]]) + self._alpha * ed
+        self._clock(k, observation)
         tau = self.attitude.control(k, s, y)
         u = self._u
         u[0] = self._thrust
@@ -275,6 +322,9 @@ class GimbalILCPolicy(_RotorPolicy):
 
     def learn(self, record):
         self.attitude.learn()
+
+    def _loops(self):
+        return (self.attitude,)
 
 
 class DroneILCPolicy(_RotorPolicy):
@@ -292,7 +342,7 @@ class DroneILCPolicy(_RotorPolicy):
             np.array([g.l_xy, g.l_xy, g.l_z]),
             np.full(3, g.gamma_pos) if g.parameter_learning else zero,
             np.array([g.h_bound_xy, g.h_bound_xy, g.h_bound_z]),
-            np.full(3, g.theta_bound_pos))
+            np.full(3, g.theta_bound_pos), g.lead_pos, g.q_cutoff, self.dt)
         self.attitude = self._attitude_loop(g)
         self._alpha_p = np.array([g.alpha_xy, g.alpha_xy, g.alpha_z])
         self._alpha_a = np.array([g.alpha_att, g.alpha_att, g.alpha_yaw])
@@ -307,6 +357,7 @@ class DroneILCPolicy(_RotorPolicy):
         err_rate = require(observation, "error_rate", name)
         acc = require(observation, "reference_accel", name)
         roll, pitch, yaw = require(observation, "euler", name)
+        self._clock(k, observation)
         rates = require(observation, "euler_rates", name)
 
         # position loop: desired world force F (N)
@@ -344,3 +395,6 @@ class DroneILCPolicy(_RotorPolicy):
         self.position.learn()
         if self.gains.learn_attitude:
             self.attitude.learn()
+
+    def _loops(self):
+        return (self.position, self.attitude)
