@@ -50,31 +50,28 @@ class AdaptiveGains:
     learning: bool = True
 
 
-class PTypePolicy(ILCPolicy):
-    """Pure feed-forward P-type ILC: u_i is played back, then u_{i+1} = u_i + p·e_i."""
+class FeedforwardPolicy(ILCPolicy):
+    """A pure feed-forward ILC: trial i plays u_i back (u₁ = 0); subclasses say how
+    u_{i+1} is learned from the record."""
 
-    def __init__(self, gains: PGains, horizon: int, action_spec):
+    def __init__(self, gains, horizon: int, action_spec):
         super().__init__(horizon, action_spec)
         self.gains = gains
         self.u_ff = np.zeros((self.horizon, self.n_actions))
 
     def act(self, k, observation):
         return self.u_ff[k], {}
+
+
+class PTypePolicy(FeedforwardPolicy):
+    """P-type ILC: u_{i+1} = u_i + p·e_i (advanced by ``lead`` samples)."""
 
     def learn(self, record):
         self.u_ff = laws.p_type_update(record["u"], record["error"], self.gains.p, self.gains.lead)
 
 
-class PDTypePolicy(ILCPolicy):
-    """Pure feed-forward PD-type ILC: u₁ = 0, u_{i+1} = u_i + Γ(ė_i − R e_i)."""
-
-    def __init__(self, gains: PDGains, horizon: int, action_spec):
-        super().__init__(horizon, action_spec)
-        self.gains = gains
-        self.u_ff = np.zeros((self.horizon, self.n_actions))
-
-    def act(self, k, observation):
-        return self.u_ff[k], {}
+class PDTypePolicy(FeedforwardPolicy):
+    """PD-type ILC: u_{i+1} = u_i + Γ(ė_i − R e_i); no response in trial 1."""
 
     def learn(self, record):
         self.u_ff = laws.pd_type_update(record["u"], record["error"], record["error_rate"],
