@@ -12,6 +12,7 @@ All functions are pure and broadcast over arrays; v and u are in actuator units 
 
 from __future__ import annotations
 
+import dm_env
 import numpy as np
 from dm_control.rl import control
 
@@ -49,11 +50,11 @@ def smooth_inverse(u, xi_hat, eps0: float) -> np.ndarray:
     return phi_r * (u + mrbr) / m_r + phi_l * (u + mlbl) / m_l
 
 
-class DeadZoneWrapper:
+class DeadZoneWrapper(dm_env.Environment):
     """Wraps a dm_control environment so that the named action channels pass DZ(·).
 
     The wrapper is stateless: nothing carries across steps or episodes. Every other
-    attribute (``physics``, ``task``, specs) is the wrapped environment's.
+    attribute (``physics``, ``task``, ``control_timestep``) is the wrapped environment's.
     """
 
     def __init__(self, env: control.Environment, spec: DeadZoneSpec):
@@ -74,6 +75,17 @@ class DeadZoneWrapper:
 
     def reset(self):
         return self._env.reset()
+
+    def observation_spec(self):
+        return self._env.observation_spec()
+
+    def action_spec(self):
+        return self._env.action_spec()
+
+    @property
+    def unwrapped(self) -> control.Environment:
+        """Returns the wrapped dm_control environment."""
+        return self._env
 
     def __getattr__(self, name):
         return getattr(self._env, name)

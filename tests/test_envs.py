@@ -140,11 +140,20 @@ def test_input_disturbance_adds_to_the_actuated_channel():
 
 
 def test_force_and_payload_disturbances():
-    env = ilc_mj.load("qdrone/x")
+    spec = load_task("qdrone/x")
+    force = next(d for d in spec.disturbances if d.type == "force")
+    payload = next(d for d in spec.disturbances if d.type == "payload")
+    env = ilc_mj.make(spec)
     env.reset()
-    env.step(np.full(4, 2.0))
-    assert env.physics.named.data.xfrc_applied["qdrone"][0] == pytest.approx(0.1)
-    assert env.physics.model.body_mass.sum() == pytest.approx(1.121 + 0.1)
+    for _ in range(50):
+        env.step(np.full(4, 2.0))
+    t = env.physics.data.time - spec.control_timestep  # set at the last step's start
+    applied = env.physics.named.data.xfrc_applied["qdrone"][:3]
+    for k, axis in enumerate("xyz"):
+        if axis in force.signals:
+            assert applied[k] == pytest.approx(float(force.signals[axis].evaluate(t)))
+    assert np.any(applied != 0)
+    assert env.physics.model.body_mass.sum() == pytest.approx(1.121 + payload.value)
     off = ilc_mj.load("qdrone/x", disturbances=False)
     assert off.physics.model.body_mass.sum() == pytest.approx(1.121)
 
