@@ -65,9 +65,11 @@ class DeadZoneWrapper(dm_env.Environment):
 
     def apply(self, action) -> np.ndarray:
         """Returns the action after the dead-zone (what reaches the actuators)."""
-        out = np.array(action, dtype=float, copy=True)
+        out = np.array(action, dtype=float, copy=True).reshape(-1)
         s = self.deadzone_spec
-        out[self._channels] = deadzone(out[self._channels], s.b_r, s.b_l, s.m_r, s.m_l)
+        for c in self._channels:  # a few channels: scalar branches beat np.where here
+            v = float(out[c])
+            out[c] = s.m_r * (v - s.b_r) if v >= s.b_r else (s.m_l * (v - s.b_l) if v <= s.b_l else 0.0)
         return out
 
     def step(self, action):

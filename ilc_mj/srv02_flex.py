@@ -48,11 +48,11 @@ class Physics(TrackingPhysics):
 
     def tip_deflection(self) -> float:
         """Returns the tip deflection p (m): the tip's offset from the hub's rigid line."""
-        return float(self.named.data.sensordata["tip_deflection"][1])
+        return float(self.data.sensordata[self.sensor_index(("tip_deflection",))[0] + 1])
 
     def tip_deflection_rate(self) -> float:
         """Returns ṗ (m/s), relative to the rotating hub frame."""
-        return float(self.named.data.sensordata["tip_deflection_rate"][1])
+        return float(self.data.sensordata[self.sensor_index(("tip_deflection_rate",))[0] + 1])
 
     def flex_angles(self) -> np.ndarray:
         """Returns the hinge angles of the link, (N,) rad."""

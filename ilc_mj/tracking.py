@@ -35,17 +35,31 @@ class TrackingTask(base.Task):
     applies), ``output_rate`` ẏ, ``error`` e, ``error_rate`` ė (each (n_outputs,), in the
     output units) plus the plant's own state entries. Reward: mean over channels of
     exp(−(e/tol)²), in [0, 1].
+
+    The reference and the time-varying disturbances are tabulated once on the sample
+    grid t_k = k·Δ, k = 0 … N (the per-step path only looks them up); at a time off the
+    grid (a user stepping the physics by hand) they are evaluated directly.
     """
 
     def __init__(self, spec: TaskSpec, random=None):
         super().__init__(random=random)
         self._spec = spec
         self._module = plant_module(spec.plant)
+        self._dt = spec.control_timestep
+        grid = np.arange(spec.horizon_steps + 1) * self._dt
+        # (N + 1, order 0..2, n_outputs)
+        self._ref_grid = np.stack([self.reference(grid, k) for k in range(3)], axis=1)
         self._inputs = [(d.target, d.signals["signal"]) for d in spec.disturbances
                         if d.type == "input"]
+        self._input_grid = [signal.evaluate(grid) for _, signal in self._inputs]
         self._forces = [d for d in spec.disturbances if d.type == "force"]
+        self._force_grid = [np.stack([d.signals[a].evaluate(grid) if a in d.signals
+                                      else np.zeros_like(grid) for a in "xyz"], axis=1)
+                            for d in self._forces]
+        self._ids: tuple[np.ndarray, np.ndarray] | None = None
         counts = spec.sensing.encoder_counts
         self._quantum = None if counts is None else 2.0 * np.pi / counts
+        self._angular = np.asarray(spec.angular, dtype=bool)
         self._cache_time: float | None = None
         self._cache: tuple = ()
 
@@ -63,29 +77,52 @@ class TrackingTask(base.Task):
         physics.data.ctrl[:] = 0.0
         physics.data.xfrc_applied[:] = 0.0
         self._cache_time = None
+        if self._ids is None:
+            m = physics.model.ptr
+            self._ids = (
+                np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
+                          for a, _ in self._inputs], dtype=int),
+                np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, d.target)
+                          for d in self._forces], dtype=int))
         super().initialize_episode(physics)
+
+    def _sample(self, t: float) -> int | None:
+        """Returns k with t = k·Δ (to 1e-6 Δ: float time accumulates round-off) inside the
+        horizon, else None."""
+        k = round(t / self._dt)
+        if 0 <= k <= self._spec.horizon_steps and abs(t - k * self._dt) <= 1e-6 * self._dt:
+            return k
+        return None
 
     def before_step(self, action, physics):
         super().before_step(action, physics)
+        if not (self._inputs or self._forces):
+            return
         t = physics.data.time
-        for actuator, signal in self._inputs:
-            physics.named.data.ctrl[actuator] += float(signal.evaluate(t))
-        for dist in self._forces:
-            body = physics.model.name2id(dist.target, "body")
-            for k, axis in enumerate("xyz"):
-                if axis in dist.signals:
-                    physics.data.xfrc_applied[body, k] = float(dist.signals[axis].evaluate(t))
+        k = self._sample(t)
+        act_ids, body_ids = self._ids
+        for j, (_, signal) in enumerate(self._inputs):
+            value = self._input_grid[j][k] if k is not None else float(signal.evaluate(t))
+            physics.data.ctrl[act_ids[j]] += value
+        for j, dist in enumerate(self._forces):
+            if k is not None:
+                force = self._force_grid[j][k]
+            else:
+                force = [float(dist.signals[a].evaluate(t)) if a in dist.signals else 0.0
+                         for a in "xyz"]
+            physics.data.xfrc_applied[body_ids[j], :3] = force
 
-    def reference(self, t: float, order: int = 0) -> np.ndarray:
-        """Returns y_d (order 0), ẏ_d or ÿ_d at time t, shape (n_outputs,)."""
-        return np.array([self._spec.reference[ch].evaluate(t, order) for ch in self._spec.outputs])
+    def reference(self, t, order: int = 0) -> np.ndarray:
+        """Returns y_d (order 0), ẏ_d or ÿ_d at time(s) t: (n_outputs,) for a scalar t,
+        (len(t), n_outputs) for an array."""
+        values = [self._spec.reference[ch].evaluate(t, order) for ch in self._spec.outputs]
+        return np.stack(values, axis=-1)
 
     def measured_output(self, physics) -> np.ndarray:
         """Returns y as the sensors report it (encoder quantisation applied)."""
         y = np.array(physics.outputs(), dtype=float)
         if self._quantum is not None:
-            angular = np.asarray(self._spec.angular)
-            y = np.where(angular, np.round(y / self._quantum) * self._quantum, y)
+            y = np.where(self._angular, np.round(y / self._quantum) * self._quantum, y)
         return y
 
     def _signals(self, physics):
@@ -93,8 +130,13 @@ class TrackingTask(base.Task):
         time (dm_control asks for the reward and the observation of the same state)."""
         t = physics.data.time
         if self._cache_time != t:
-            self._cache = (*(self.reference(t, k) for k in range(3)),
-                           self.measured_output(physics),
+            k = self._sample(t)
+            if k is not None:
+                ref = self._ref_grid[k]
+                refs = (ref[0].copy(), ref[1].copy(), ref[2].copy())
+            else:
+                refs = tuple(self.reference(t, order) for order in range(3))
+            self._cache = (*refs, self.measured_output(physics),
                            np.array(physics.output_rates(), dtype=float))
             self._cache_time = t
         return self._cache
@@ -116,8 +158,8 @@ class TrackingTask(base.Task):
 
     def get_reward(self, physics):
         y_d, _, _, y, _ = self._signals(physics)
-        e = y_d - y
-        return float(np.mean(np.exp(-((e / self._spec.tolerance) ** 2))))
+        e = (y_d - y) / self._spec.tolerance
+        return float(np.exp(-(e * e)).mean())
 
 
 def apply_model_disturbances(model: mujoco.MjModel, spec: TaskSpec) -> None:
