@@ -47,7 +47,8 @@ class Physics(TrackingPhysics):
 
     def body_rates(self) -> np.ndarray:
         """Returns the drone's body angular velocity (p, q, r) from the gyro (rad/s)."""
-        return self.named.data.sensordata["imu_gyro"].copy()
+        start = self.sensor_index(("imu_gyro",))[0]
+        return self.data.sensordata[start:start + 3].copy()
 
     def rotor_thrusts(self) -> np.ndarray:
         """Returns the delivered rotor thrusts (N), (4,)."""

@@ -7,6 +7,7 @@ four rotor thrusts (N, 0 … 5.5, each through a 40 ms first-order lag).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -30,21 +31,22 @@ def build_model(options: ModelOptions = ModelOptions()) -> mujoco.MjModel:
     return load_spec("qdrone").compile()
 
 
-def euler_zyx(quat: np.ndarray) -> np.ndarray:
+def euler_zyx(quat) -> np.ndarray:
     """Returns (roll φ, pitch θ, yaw ψ) in rad of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = quat
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    w, x, y, z = (float(c) for c in quat)  # scalar math: this runs every step
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(min(1.0, max(-1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return np.array([roll, pitch, yaw])
 
 
-def euler_rates(euler: np.ndarray, gyro: np.ndarray) -> np.ndarray:
+def euler_rates(euler, gyro) -> np.ndarray:
     """Returns (φ̇, θ̇, ψ̇) from the body angular velocity (p, q, r) (ZYX kinematics)."""
-    roll, pitch, _ = euler
-    p, q, r = gyro
-    sr, cr, tp, cp = np.sin(roll), np.cos(roll), np.tan(pitch), np.cos(pitch)
-    return np.array([p + (q * sr + r * cr) * tp, q * cr - r * sr, (q * sr + r * cr) / cp])
+    roll, pitch = float(euler[0]), float(euler[1])
+    p, q, r = (float(c) for c in gyro)
+    sr, cr, cp = math.sin(roll), math.cos(roll), math.cos(pitch)
+    lateral = q * sr + r * cr
+    return np.array([p + lateral * math.tan(pitch), q * cr - r * sr, lateral / cp])
 
 
 def yaw_quat(yaw: float) -> np.ndarray:
@@ -55,21 +57,25 @@ def yaw_quat(yaw: float) -> np.ndarray:
 class Physics(TrackingPhysics):
     """QDrone physics with named accessors."""
 
+    def _vector(self, name: str, size: int) -> np.ndarray:
+        start = self.sensor_index((name,))[0]
+        return self.data.sensordata[start:start + size].copy()
+
     def position(self) -> np.ndarray:
         """Returns the world position of the IMU / centre of mass (m), (3,)."""
-        return self.named.data.sensordata["qdrone_position"].copy()
+        return self._vector("qdrone_position", 3)
 
     def velocity(self) -> np.ndarray:
         """Returns the world linear velocity (m/s), (3,)."""
-        return self.named.data.sensordata["qdrone_velocity"].copy()
+        return self._vector("qdrone_velocity", 3)
 
     def euler(self) -> np.ndarray:
         """Returns (roll, pitch, yaw) in rad, ZYX convention."""
-        return euler_zyx(self.named.data.sensordata["imu_orientation"])
+        return euler_zyx(self._vector("imu_orientation", 4))
 
     def body_rates(self) -> np.ndarray:
         """Returns the body angular velocity (p, q, r) from the gyro (rad/s)."""
-        return self.named.data.sensordata["imu_gyro"].copy()
+        return self._vector("imu_gyro", 3)
 
     def euler_rates(self) -> np.ndarray:
         """Returns (φ̇, θ̇, ψ̇) (rad/s)."""
@@ -86,10 +92,10 @@ class Physics(TrackingPhysics):
         return np.concatenate([self.velocity(), self.euler_rates()[2:]])
 
     def state_observation(self) -> dict[str, np.ndarray]:
-        euler = self.euler()
+        euler, gyro = self.euler(), self.body_rates()
         return {"position": self.position(), "velocity": self.velocity(), "euler": euler,
-                "euler_rates": euler_rates(euler, self.body_rates()),
-                "body_rates": self.body_rates(), "rotor_thrusts": self.rotor_thrusts()}
+                "euler_rates": euler_rates(euler, gyro), "body_rates": gyro,
+                "rotor_thrusts": self.rotor_thrusts()}
 
 
 def hover_thrust(physics) -> float:

@@ -172,3 +172,15 @@ def test_encoder_quantises_the_measured_angle():
 def test_control_timestep_must_be_a_multiple_of_the_model_timestep():
     with pytest.raises(ilc_mj.ConfigError, match="not a multiple"):
         ilc_mj.load("srv02_rigid/sine", control_timestep=0.0015)
+
+
+def test_euler_angles_match_scipy_zyx():
+    from scipy.spatial.transform import Rotation
+
+    from ilc_mj.qdrone import euler_zyx
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        roll, pitch, yaw = rng.uniform([-1.5, -1.4, -3.1], [1.5, 1.4, 3.1])
+        x, y, z, w = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat()
+        np.testing.assert_allclose(euler_zyx([w, x, y, z]), [roll, pitch, yaw], atol=1e-12)

@@ -7,6 +7,7 @@ touches its own module and one line below.
 from __future__ import annotations
 
 from dataclasses import dataclass
+
 from ilc_mj.controllers.base import ILCPolicy
 from ilc_mj.controllers.classic import (
     AdaptiveGains,

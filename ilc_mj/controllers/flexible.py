@@ -7,9 +7,10 @@ thesis' equations, one each; the policy holds the state and calls them.
 Sign convention. The thesis writes e_th = θ − θ_d; the suite's one convention is
 e = θ_d − θ (observation ``error``), so e_th = −e. Everything here is converted once:
 
-* eq. 3.74, read as θ̇_r = θ̇_d − λ·e_th = θ̇_d + λ·e. (The printed θ̇_r = λ·e_i drops θ̇_d
-  — with it s = θ̇ − λe_th would not vanish on the reference — the standard reading is
-  the reference velocity of Slotine–Li; θ̈_r = θ̈_d + λ·ė.)
+* eq. 3.74, read as θ̇_r = θ̇_d − λ·e_th = θ̇_d + λ·e, θ̈_r = θ̈_d + λ·ė (the reference
+  velocity of Slotine–Li). The printed θ̇_r = λ·e_i drops θ̇_d (s would not vanish on the
+  reference, where θ̇ = θ̇_d ≠ 0) and its sign makes s = 0 mean ė_th = +λe_th (unstable):
+  a typo, like those SPEC resolves elsewhere.
 * eq. 3.76, s = θ̇ − θ̇_r = −(ė + λe): the thesis' s (positive when the hub runs ahead).
   The recorded signal ``s`` is this s.
 
@@ -31,7 +32,13 @@ Where the thesis is open (documented choices, also in ``tasks/srv02_flex/sine.to
 * Dead-zone parameters ξ̂ = [m̂_r, m̂_r b̂_r, m̂_l, m̂_l b̂_l] (eq. 3.71) in the SPEC §3
   convention b_l ≤ 0 ≤ b_r, so the true m_l b_l ≤ 0. Adapted by eq. 3.73,
   ξ̂̇ = −Γ ψ̄ s with ψ̄ of eq. 3.72, explicit Euler, projected onto a box with m̂ > 0,
-  m̂_r b̂_r ≥ 0 ≥ m̂_l b̂_l, and carried across trials like Θ̂.
+  m̂_r b̂_r ≥ 0 ≥ m̂_l b̂_l, and carried across trials like Θ̂. Γ is not in Table 3.1
+  (``gamma_dz``; the task uses 0.1, reasons in its TOML).
+* Q-filter. ``q_cutoff`` > 0 low-passes ŵ_θ, ŵ_p after every update (zero phase), the
+  usual ILC robustness filter; 0 is the law as printed. Learning ŵ(t) from s(t) at the
+  same sample slowly amplifies content above ~1 Hz from trial to trial on this plant.
+* The action is clipped to the actuator range (±10 V) by :class:`ILCPolicy`; ξ̂ adapts
+  with the command actually sent.
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.signal import butter, filtfilt
 
 from ilc_mj.controllers.base import ILCPolicy, require
 from ilc_mj.deadzone import deadzone_inverse
@@ -89,7 +97,7 @@ def regressors(th_dd_r: float, th_dot_r: float, p_dd_r: float, p_dot_r: float,
 def tracking_torque(s: float, y_theta: Vec, theta: Vec, w_theta: float, mu: float,
                     beta: float) -> float:
     """Returns the desired actuator output u_d = −μ tanh(βs) + Y_θ Θ̂ − ŵ_θ (eq. 3.79), V."""
-    return -mu * math.tanh(beta * s) + sum(a * b for a, b in zip(y_theta, theta)) - w_theta
+    return -mu * math.tanh(beta * s) + sum(a * b for a, b in zip(y_theta, theta, strict=True)) - w_theta
 
 
 def theta_rate(theta: Vec, y_theta: Vec, y_p: Vec, s: float, r: float, gamma: float,
@@ -97,7 +105,7 @@ def theta_rate(theta: Vec, y_theta: Vec, y_p: Vec, s: float, r: float, gamma: fl
     """Returns Θ̂̇ of eq. 3.82: Θ_u = −(Y_θᵀ s + Y_pᵀ r), and per entry j
     γ·Θ_u,j if Θ̂_j ≥ ε, else γ·√(Θ_u,j² + ε₁) (which pushes Θ̂_j back above ε)."""
     out = []
-    for th, a, b in zip(theta, y_theta, y_p):
+    for th, a, b in zip(theta, y_theta, y_p, strict=True):
         u = -(a * s + b * r)
         out.append(gamma * u if th >= eps else gamma * math.sqrt(u * u + eps1))
     return tuple(out)
@@ -105,7 +113,7 @@ def theta_rate(theta: Vec, y_theta: Vec, y_p: Vec, s: float, r: float, gamma: fl
 
 def theta_step(theta: Vec, rate: Vec, dt: float, bound: float) -> Vec:
     """Returns Θ̂ + Δ·Θ̂̇ (explicit Euler over one control step Δ, s), clipped to [0, bound]."""
-    return tuple(min(max(th + dt * d, 0.0), bound) for th, d in zip(theta, rate))
+    return tuple(min(max(th + dt * d, 0.0), bound) for th, d in zip(theta, rate, strict=True))
 
 
 def smooth_inverse_scalar(u_d: float, xi: Vec, eps0: float) -> float:
@@ -130,14 +138,31 @@ def xi_step(xi: Vec, u_d: float, v: float, s: float, gamma_dz: float, eps0: floa
     ξ̂ = [m̂_r, m̂_r b̂_r, m̂_l, m̂_l b̂_l]; v is the command actually sent (V).
     """
     k = -gamma_dz * s * dt
-    a, b, c, d = (x + k * p for x, p in zip(xi, psi_bar(u_d, v, eps0)))
+    a, b, c, d = (x + k * p for x, p in zip(xi, psi_bar(u_d, v, eps0), strict=True))
     return (min(max(a, m_min), m_max), min(max(b, 0.0), mb_max),
             min(max(c, m_min), m_max), min(max(d, -mb_max), 0.0))
 
 
-def learn_disturbance(w: np.ndarray, sliding: np.ndarray, phi: float, bound: float) -> np.ndarray:
-    """Returns ŵ_i = ŵ_{i−1} + φ·s_i (eq. 3.80; eq. 3.81 with r), clipped to ±bound; (N,)."""
-    return np.clip(w + phi * sliding, -bound, bound)
+def learn_disturbance(w: np.ndarray, sliding: np.ndarray, phi: float, bound: float,
+                      q_filter: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Returns ŵ_i = Q[ŵ_{i−1} + φ·s_i] (eq. 3.80; eq. 3.81 with r), clipped to ±bound; (N,).
+
+    ``q_filter`` = (b, a) of a low-pass applied forwards and backwards (zero phase), the
+    usual ILC Q-filter; None is the thesis' law as printed (Q = 1).
+    """
+    w_next = w + phi * sliding
+    if q_filter is not None:
+        b, a = q_filter
+        w_next = filtfilt(b, a, w_next, padlen=min(3 * max(len(a), len(b)), len(w_next) - 1))
+    return np.clip(w_next, -bound, bound)
+
+
+def q_filter_coefficients(cutoff_hz: float, dt: float, order: int = 2):
+    """Returns (b, a) of a Butterworth low-pass with ``cutoff_hz`` for samples Δ = ``dt`` s,
+    or None for ``cutoff_hz`` = 0 (no filter)."""
+    if cutoff_hz <= 0:
+        return None
+    return butter(order, cutoff_hz, fs=1.0 / dt)
 
 
 # --- gains and policy ------------------------------------------------------------------
@@ -151,6 +176,9 @@ class FlexibleGains:
     true parameters ``oracle_*`` copied into the task file — a reference row only, it
     needs ``oracle = true``). ``gamma_dz``: Γ of eq. 3.73, which Table 3.1 does not list.
     ``xi0``: initial ξ̂ (Table 3.1 magnitudes; m̂_l b̂_l negative in the SPEC sign).
+    ``m_min``/``m_max``/``mb_max``: the box ξ̂ is projected on; ``theta_bound``: Θ̂ ∈
+    [0, bound]; ``w_bound``: |ŵ| ≤ bound (V); ``q_cutoff``: Q-filter (Hz, 0 = none);
+    ``learning = false`` keeps the in-trial adaptation and drops ŵ's learning.
     """
 
     lam: float = field(default=5.0, metadata=bounds(lo=0.0, lo_open=True, doc="λ (1/s)"))
@@ -171,6 +199,7 @@ class FlexibleGains:
     mb_max: float = field(default=2.0, metadata=bounds(lo=0.0))
     theta_bound: float = field(default=10.0, metadata=bounds(lo=0.0, lo_open=True))
     w_bound: float = field(default=10.0, metadata=bounds(lo=0.0, lo_open=True))
+    q_cutoff: float = field(default=0.0, metadata=bounds(lo=0.0, doc="Q-filter cutoff (Hz)"))
     oracle: bool = False
     oracle_b_r: float | None = None
     oracle_b_l: float | None = None
@@ -205,7 +234,8 @@ class FlexibleAdaptivePolicy(ILCPolicy):
     (eq. 3.73) advance one step. Between trials ŵ_θ += φ s, ŵ_p += φ r (eqs. 3.80–3.81);
     Θ̂ and ξ̂ carry over (eq. 3.83). The action is v (V, before the plant's dead-zone).
 
-    Records ``s`` (rad/s), ``r`` (m/s) and ``u_d`` (V, the desired actuator output);
+    Records ``s`` (rad/s), ``r`` (m/s), ``u_d`` (V, the desired actuator output) and
+    ``p`` (m, the measured tip deflection);
     ``history`` keeps Θ̂ and ξ̂ at the end of every trial. Needs observations error, error_rate, reference_rate,
     reference_accel, tip_deflection (p, m), tip_deflection_rate (ṗ, m/s).
     """
@@ -227,7 +257,7 @@ class FlexibleAdaptivePolicy(ILCPolicy):
         self._t_prev = 0.0
 
     def signal_names(self):
-        return ("s", "r", "u_d")
+        return ("s", "r", "u_d", "p")
 
     def _inverse(self, u_d: float) -> float:
         g = self.gains
@@ -271,12 +301,13 @@ class FlexibleAdaptivePolicy(ILCPolicy):
                 v_sent = min(max(v, self._v_lo), self._v_hi)
                 self.xi = xi_step(self.xi, u_d, v_sent, s, g.gamma_dz, g.eps0, dt,
                                   g.m_min, g.m_max, g.mb_max)
-        return v, {"s": s, "r": r, "u_d": u_d}
+        return v, {"s": s, "r": r, "u_d": u_d, "p": p}
 
     def learn(self, record):
         g = self.gains
-        self.w_theta = learn_disturbance(self.w_theta, record["s"][:, 0], g.phi, g.w_bound)
-        self.w_p = learn_disturbance(self.w_p, record["r"][:, 0], g.phi, g.w_bound)
+        q = q_filter_coefficients(g.q_cutoff, self._dt) if self._dt else None
+        self.w_theta = learn_disturbance(self.w_theta, record["s"][:, 0], g.phi, g.w_bound, q)
+        self.w_p = learn_disturbance(self.w_p, record["r"][:, 0], g.phi, g.w_bound, q)
 
     def end_trial(self) -> None:
         if self._pending:

@@ -7,7 +7,10 @@ Structure (SPEC §5). Every loop is the thesis' sliding-surface ILC, channel by 
     Θ̂_{i+1} = Proj(Θ̂_i + β·Γ·Y·s_i)                         (eqs. 4.26–4.27 / 4.62–4.63)
 
 pointwise in time (H, Θ̂ are (N, channels) tables), with e = y_d − y (the thesis writes
-e = q − q_d, so its −βLS is our +βLs). Without parameter learning (§4.2.1.1 / §4.2.2.1)
+e = q − q_d, so its −βLS is our +βLs) and α per channel (the thesis' surfaces, eq. 4.6,
+have α = 1). Where the thesis leaves the filter open, the updates add a time lead, a
+zero-phase Q filter and a rate ratio ρ (:func:`sliding_ilc_update`: why, and how to switch
+them off). Without parameter learning (§4.2.1.1 / §4.2.2.1)
 Θ̂ stays at its nominal value Θ̂₁ and Γ = 0: the term Θ̂₁·Y is then the nominal model
 compensation C = D̂·(q̈_d + α·ė) plus gravity. ``learning = false`` freezes H and Θ̂ too:
 the same controller as a plain feedback baseline.
@@ -79,26 +82,31 @@ def allocation_matrix(model: mujoco.MjModel, body: str = "qdrone") -> np.ndarray
     return a
 
 
-def mix(u: np.ndarray, a_inv: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def mix(u, a_inv, lo, hi) -> np.ndarray:
     """Returns rotor thrusts f (4,) in N for U = [U₁, τ_x, τ_y, τ_z] (N, N·m).
 
     f = A⁻¹·U when that fits [lo, hi] per rotor. Otherwise the yaw part A⁻¹·[0, 0, 0, τ_z]
     is scaled by the largest factor in [0, 1] that keeps every rotor in range (yaw gives
-    way first), then every rotor is clipped (a rotor's thrust, and so the torques, are then
-    what the clipping leaves).
+    way first), then every rotor is clipped (the torques are then what the clipping
+    leaves). ``a_inv`` (4, 4) may be an array or nested lists; scalar arithmetic, because
+    this runs every control step and numpy's per-call cost dominates at this size.
     """
-    f = a_inv @ u
-    if np.all(f >= lo) and np.all(f <= hi):
-        return f
-    yaw = a_inv[:, 3] * u[3]
-    rest = f - yaw
+    u0, u1, u2, u3 = (float(v) for v in u)
+    rows = a_inv.tolist() if isinstance(a_inv, np.ndarray) else a_inv
+    lo = [float(v) for v in lo]
+    hi = [float(v) for v in hi]
+    rest = [r[0] * u0 + r[1] * u1 + r[2] * u2 for r in rows]
+    yaw = [r[3] * u3 for r in rows]
+    f = [a + b for a, b in zip(rest, yaw, strict=True)]
+    if all(lo[j] <= f[j] <= hi[j] for j in range(4)):
+        return np.array(f)
     scale = 1.0
-    for j in range(f.shape[0]):
-        if yaw[j] > 0 and rest[j] + yaw[j] > hi[j]:
+    for j in range(4):
+        if yaw[j] > 0.0 and f[j] > hi[j]:
             scale = min(scale, max(hi[j] - rest[j], 0.0) / yaw[j])
-        elif yaw[j] < 0 and rest[j] + yaw[j] < lo[j]:
+        elif yaw[j] < 0.0 and f[j] < lo[j]:
             scale = min(scale, max(rest[j] - lo[j], 0.0) / -yaw[j])
-    return np.clip(rest + scale * yaw, lo, hi)
+    return np.array([min(max(rest[j] + scale * yaw[j], lo[j]), hi[j]) for j in range(4)])
 
 
 def nominal_mixer(plant: str) -> tuple[np.ndarray, np.ndarray]:
@@ -113,27 +121,33 @@ def nominal_mixer(plant: str) -> tuple[np.ndarray, np.ndarray]:
 
 def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, dt: float) -> np.ndarray:
     """Returns x (N, ch) low-pass filtered along time without phase lag: a 2nd-order
-    Butterworth run forward and backward (the ILC "Q filter"). ``cutoff_hz <= 0``: x."""
+    Butterworth run forward and backward (the ILC "Q filter"). ``cutoff_hz <= 0``: x.
+
+    The ends are padded by scipy's default odd reflection (a few samples): constants pass
+    unchanged everywhere, ramps away from the ends. (A long odd padding, which would keep
+    ramps exact up to the ends, lets the learned input at t = 0 — where the drone, at
+    rest, cannot follow a reference that starts moving — grow from trial to trial.)
+    """
     if cutoff_hz <= 0.0:
         return x
     b, a = signal.butter(2, min(cutoff_hz * 2.0 * dt, 0.99))
-    return signal.filtfilt(b, a, x, axis=0, padtype="constant")
+    return signal.filtfilt(b, a, x, axis=0, padtype="odd")
 
 
 def sliding_ilc_update(h: np.ndarray, theta: np.ndarray, s: np.ndarray, regressor: np.ndarray,
                        beta: float, gain_l, gamma, h_bound, theta_bound, lead: int = 0,
-                       q_cutoff_hz: float = 0.0, dt: float = 0.01
+                       q_cutoff_hz: float = 0.0, dt: float = 0.01, rho: float = 1.0
                        ) -> tuple[np.ndarray, np.ndarray]:
     """Memory update of the hierarchical ILC, pointwise in time, one parameter per channel.
 
-    H_{i+1} = Proj(Q[H_i + β·L·s_i(· + lead)]) (eqs. 4.13–4.14) and
-    Θ̂_{i+1} = Proj(Q[Θ̂_i + β·Γ·Y·s_i](· + lead)) (eqs. 4.26–4.27 with the SPEC's "≥" in
-    the first case; Γ = 0: no parameter learning). ``lead`` (samples) and the zero-phase
-    low-pass Q (:func:`zero_phase_lowpass`) are our additions, where the thesis leaves the
-    filter open: its continuous-time proof has H act at once, but here H reaches the
-    position through the attitude loop and the 40 ms rotor lag, and without them the
-    update grows the error at the frequencies where that lag passes 90° (seen from
-    iteration 3 on the free-flight tasks). lead = 0 and Q off give the thesis' law.
+    H_{i+1} = Proj(Q[H_i + ρ·β·L·s_i(· + lead)]) (eqs. 4.13–4.14) and
+    Θ̂_{i+1} = Proj(Q[Θ̂_i + ρ·β·Γ·Y·s_i(· + lead)]) (eqs. 4.26–4.27 with the SPEC's "≥" in
+    the first case; Γ = 0: no parameter learning). ``lead`` (samples), the zero-phase
+    low-pass Q (:func:`zero_phase_lowpass`) and the learning-rate ratio ρ are our
+    additions, where the thesis leaves the filter open: its continuous-time proof has H
+    act at once, but here H reaches the position through the attitude loop and the 40 ms
+    rotor lag, and the plain law (lead 0, Q off, ρ = 1) grows the error from iteration 3
+    on the free-flight tasks, at the frequencies where that lag passes 90°.
 
     Args:
       h, theta: H_i and Θ̂_i, (N, ch), input units and parameter units.
@@ -142,9 +156,9 @@ def sliding_ilc_update(h: np.ndarray, theta: np.ndarray, s: np.ndarray, regresso
       beta: β (scalar); gain_l, gamma: L and Γ per channel, (ch,) or scalars.
       h_bound, theta_bound: projection bounds U^b, Θ^b, (ch,) or scalars.
       lead: samples s_i is advanced by (the last sample held); q_cutoff_hz, dt: Q's
-        cut-off (Hz, ≤ 0: off) and the sample time (s).
+        cut-off (Hz, ≤ 0: off) and the sample time (s); rho: ρ (1: the thesis' rate).
     """
-    s_lead = laws.shift_ahead(s, lead)
+    s_lead = rho * laws.shift_ahead(s, lead)
     y_lead = laws.shift_ahead(regressor, lead)
     h_next = zero_phase_lowpass(h + beta * np.asarray(gain_l) * s_lead, q_cutoff_hz, dt)
     theta_next = zero_phase_lowpass(theta + beta * np.asarray(gamma) * y_lead * s_lead,
@@ -164,8 +178,9 @@ def sliding_ilc_control(s: np.ndarray, h: np.ndarray, theta: np.ndarray, regress
 class GimbalILCGains:
     """Attitude-loop ILC (thesis §4.2.1). Units: α in 1/s, L in N·m·s/rad, bounds in N·m.
 
-    ``lead_att`` (s) and ``q_cutoff`` (Hz) are the learning's lead and Q filter
-    (:func:`sliding_ilc_update`); lead 0 and cut-off 0 give the thesis' law.
+    ``lead_att`` (s), ``q_cutoff`` (Hz) and ``rho`` are the learning's lead, Q filter and
+    rate ratio (:func:`sliding_ilc_update`); lead 0, cut-off 0 and ρ = 1 give the thesis'
+    law.
 
     Nominal model (the controller's own estimates, SPEC §2.3): ``mass`` (kg) sets the
     collective thrust m̂·g the gimbal tasks hold; ``ixx``, ``iyy``, ``izz`` (kg·m²) are Θ̂₁.
@@ -189,15 +204,17 @@ class GimbalILCGains:
     gamma_att: float = field(default=1.0e-3, metadata=bounds(lo=0.0))
     theta_bound_att: float = field(default=0.1, metadata=bounds(lo=0.0, lo_open=True))
     lead_att: float = field(default=0.05, metadata=bounds(lo=0.0, doc="learning lead (s)"))
-    q_cutoff: float = field(default=0.5, metadata=bounds(lo=0.0, doc="Q filter (Hz), 0: off"))
+    q_cutoff: float = field(default=0.8, metadata=bounds(lo=0.0, doc="Q filter (Hz), 0: off"))
+    rho: float = field(default=0.5, metadata=bounds(lo=0.0, lo_open=True, doc="learning rate ratio"))
 
 
 @dataclass(frozen=True)
 class DroneILCGains(GimbalILCGains):
     """Position loop (§4.2.2) over the attitude loop (§4.2.1). Position units: α in 1/s,
     L in N·s/m, H bounds in N, Γ in kg²/(N·s) (Θ = mass), Θ bound in kg; ``tilt_limit``
-    (rad) bounds the roll/pitch commands; ``lead_pos`` (s) is the position learning's lead. ``learn_attitude = false`` keeps the attitude
-    loop pure feedback (the position loop still learns)."""
+    (rad) bounds the roll/pitch commands; ``lead_pos`` (s) is the position learning's lead.
+    ``learn_attitude = false`` keeps the attitude loop pure feedback (the position loop
+    still learns)."""
 
     alpha_xy: float = field(default=1.0, metadata=bounds(lo=0.0, lo_open=True))
     alpha_z: float = field(default=2.0, metadata=bounds(lo=0.0, lo_open=True))
@@ -219,31 +236,47 @@ class _SlidingILC:
 
     def __init__(self, horizon: int, theta0: np.ndarray, beta: float, gain_l: np.ndarray,
                  gamma: np.ndarray, h_bound: np.ndarray, theta_bound: np.ndarray,
-                 lead_s: float = 0.0, q_cutoff_hz: float = 0.0, dt: float = 0.01):
+                 lead_s: float = 0.0, q_cutoff_hz: float = 0.0, dt: float = 0.01,
+                 rho: float = 1.0):
         n = len(theta0)
-        self.lead_s, self.q_cutoff_hz, self.dt = lead_s, q_cutoff_hz, dt
+        self.lead_s, self.q_cutoff_hz, self.dt, self.rho = lead_s, q_cutoff_hz, dt, rho
         self.beta, self.gain_l, self.gamma = beta, gain_l, gamma
         self.h_bound, self.theta_bound = h_bound, theta_bound
         self.h = np.zeros((horizon, n))
-        self.theta = np.tile(theta0, (horizon, 1))
+        self.theta = np.tile(np.asarray(theta0, dtype=float), (horizon, 1))
         self.s = np.zeros((horizon, n))
         self.y = np.zeros((horizon, n))
-        # per-step feedback gain β·L (Γ·Y² is added per sample where Γ ≠ 0)
-        self._bl = beta * gain_l
-        self._bg = beta * gamma
+        # per-step gains β·L and β·Γ as plain floats (Γ·Y² is added where Γ ≠ 0); the
+        # tables as row lists, so that a step costs a few float operations
+        self._bl = (beta * np.asarray(gain_l, dtype=float)).tolist()
+        self._bg = (beta * np.asarray(gamma, dtype=float)).tolist()
         self._param = bool(np.any(gamma))
+        self._rows()
 
-    def control(self, k: int, s: np.ndarray, y: np.ndarray) -> np.ndarray:
-        self.s[k] = s
-        self.y[k] = y
-        gain = self._bl + self._bg * y * y if self._param else self._bl
-        return self.theta[k] * y + gain * s + self.h[k]
+    def _rows(self) -> None:
+        self._h_rows = self.h.tolist()
+        self._theta_rows = self.theta.tolist()
+        self._s_rows = self.s.tolist()
+        self._y_rows = self.y.tolist()
+
+    def control(self, k: int, s: list[float], y: list[float]) -> list[float]:
+        """Returns u = Θ̂(k)·Y + β·(L + Γ·Y²)·s + H(k) per channel; records s and Y."""
+        self._s_rows[k] = s
+        self._y_rows[k] = y
+        h, th = self._h_rows[k], self._theta_rows[k]
+        if self._param:
+            return [th[c] * y[c] + (self._bl[c] + self._bg[c] * y[c] * y[c]) * s[c] + h[c]
+                    for c in range(len(s))]
+        return [th[c] * y[c] + self._bl[c] * s[c] + h[c] for c in range(len(s))]
 
     def learn(self) -> None:
+        self.s = np.array(self._s_rows)
+        self.y = np.array(self._y_rows)
         self.h, self.theta = sliding_ilc_update(self.h, self.theta, self.s, self.y, self.beta,
                                                 self.gain_l, self.gamma, self.h_bound,
                                                 self.theta_bound, round(self.lead_s / self.dt),
-                                                self.q_cutoff_hz, self.dt)
+                                                self.q_cutoff_hz, self.dt, self.rho)
+        self._rows()
 
 
 class _RotorPolicy(ILCPolicy):
@@ -256,8 +289,9 @@ class _RotorPolicy(ILCPolicy):
         self.gains = gains
         self.learning = gains.learning
         self.allocation, self.allocation_inv = nominal_mixer(self.plant)
-        self._lo = np.array(self.lower, dtype=float)
-        self._hi = np.array(self.upper, dtype=float)
+        self._lo = [float(v) for v in self.lower]
+        self._hi = [float(v) for v in self.upper]
+        self._a_inv = self.allocation_inv.tolist()
         self._t0 = 0.0
         self.dt = 0.01  # s; replaced by the observed control period in the first trial
 
@@ -265,7 +299,7 @@ class _RotorPolicy(ILCPolicy):
         """Learns the control period from the first two samples' ``time``."""
         if k < 2 and "time" in observation:
             t = float(observation["time"][0])
-            if k == 1:
+            if k == 1 and t > self._t0:
                 self.dt = t - self._t0
                 for loop in self._loops():
                     loop.dt = self.dt
@@ -282,7 +316,7 @@ class _RotorPolicy(ILCPolicy):
             np.array([g.l_att, g.l_att, g.l_yaw]),
             np.full(3, g.gamma_att) if param else zero,
             np.array([g.h_bound_att, g.h_bound_att, g.h_bound_yaw]),
-            np.full(3, g.theta_bound_att), g.lead_att, g.q_cutoff, self.dt)
+            np.full(3, g.theta_bound_att), g.lead_att, g.q_cutoff, self.dt, g.rho)
 
     def signal_names(self):
         return ("s",)
@@ -298,27 +332,21 @@ class GimbalILCPolicy(_RotorPolicy):
     def __init__(self, gains: GimbalILCGains, horizon: int, action_spec):
         super().__init__(gains, horizon, action_spec)
         self.attitude = self._attitude_loop(gains)
-        self._alpha = np.array([gains.alpha_att, gains.alpha_att, gains.alpha_yaw])
+        self._alpha = (gains.alpha_att, gains.alpha_yaw)
         self._thrust = gains.mass * GRAVITY
-        self._u = np.zeros(4)
 
     def act(self, k, observation):
         name = type(self).__name__
-        e2 = require(observation, "error", name)            # (roll, yaw)
-        ed2 = require(observation, "error_rate", name)
-        acc2 = require(observation, "reference_accel", name)
-        e = np.array([e2[0], 0.0, e2[1]])
-        ed = np.array([ed2[0], 0.0, ed2[1]])
-        s = ed + self._alpha * e
-        y = np.array([acc2[0], 0.0, acc2[1]]) + self._alpha * ed
         self._clock(k, observation)
+        e_r, e_y = require(observation, "error", name).tolist()          # roll, yaw
+        ed_r, ed_y = require(observation, "error_rate", name).tolist()
+        acc_r, acc_y = require(observation, "reference_accel", name).tolist()
+        a_r, a_y = self._alpha
+        s = [ed_r + a_r * e_r, 0.0, ed_y + a_y * e_y]
+        y = [acc_r + a_r * ed_r, 0.0, acc_y + a_y * ed_y]
         tau = self.attitude.control(k, s, y)
-        u = self._u
-        u[0] = self._thrust
-        u[1] = tau[0]
-        u[2] = 0.0
-        u[3] = tau[2]
-        return mix(u, self.allocation_inv, self._lo, self._hi), {"s": s[::2]}
+        u = (self._thrust, tau[0], 0.0, tau[2])
+        return mix(u, self._a_inv, self._lo, self._hi), {"s": np.array((s[0], s[2]))}
 
     def learn(self, record):
         self.attitude.learn()
@@ -342,54 +370,48 @@ class DroneILCPolicy(_RotorPolicy):
             np.array([g.l_xy, g.l_xy, g.l_z]),
             np.full(3, g.gamma_pos) if g.parameter_learning else zero,
             np.array([g.h_bound_xy, g.h_bound_xy, g.h_bound_z]),
-            np.full(3, g.theta_bound_pos), g.lead_pos, g.q_cutoff, self.dt)
+            np.full(3, g.theta_bound_pos), g.lead_pos, g.q_cutoff, self.dt, g.rho)
         self.attitude = self._attitude_loop(g)
-        self._alpha_p = np.array([g.alpha_xy, g.alpha_xy, g.alpha_z])
-        self._alpha_a = np.array([g.alpha_att, g.alpha_att, g.alpha_yaw])
-        self._gravity = np.array([0.0, 0.0, GRAVITY])
+        self._alpha_p = (g.alpha_xy, g.alpha_xy, g.alpha_z)
+        self._alpha_a = (g.alpha_att, g.alpha_att, g.alpha_yaw)
         self._fz_min = 0.1 * g.mass * GRAVITY
-        self._u = np.zeros(4)
 
     def act(self, k, observation):
         name = type(self).__name__
-        g = self.gains
-        err = require(observation, "error", name)            # (x, y, z, yaw)
-        err_rate = require(observation, "error_rate", name)
-        acc = require(observation, "reference_accel", name)
-        roll, pitch, yaw = require(observation, "euler", name)
         self._clock(k, observation)
-        rates = require(observation, "euler_rates", name)
+        ex, ey, ez, epsi = require(observation, "error", name).tolist()      # x, y, z, yaw
+        edx, edy, edz, edpsi = require(observation, "error_rate", name).tolist()
+        ax, ay, az, apsi = require(observation, "reference_accel", name).tolist()
+        roll, pitch, yaw = require(observation, "euler", name).tolist()
+        roll_rate, pitch_rate, _ = require(observation, "euler_rates", name).tolist()
 
-        # position loop: desired world force F (N)
-        ed_p = err_rate[:3]
-        s_p = ed_p + self._alpha_p * err[:3]
-        y_p = acc[:3] + self._alpha_p * ed_p + self._gravity
+        # position loop: desired world force F (N), s = ė + α·e, Y = q̈_d + α·ė (+ g on z)
+        px, py, pz = self._alpha_p
+        s_p = [edx + px * ex, edy + py * ey, edz + pz * ez]
+        y_p = [ax + px * edx, ay + py * edy, az + pz * edz + GRAVITY]
         fx, fy, fz = self.position.control(k, s_p, y_p)
         fz = max(fz, self._fz_min)
         cy, sy = math.cos(yaw), math.sin(yaw)
-        fxb = cy * fx + sy * fy                     # F in the yaw frame
+        fxb = cy * fx + sy * fy                     # F in the yaw frame, R_z(−ψ)·F
         fyb = -sy * fx + cy * fy
-        lim = g.tilt_limit
+        lim = self.gains.tilt_limit
         pitch_c = min(max(math.atan2(fxb, fz), -lim), lim)
         roll_c = min(max(math.atan2(-fyb, math.hypot(fxb, fz)), -lim), lim)
         cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-        b3x = cy * sp * cr + sy * sr                # measured body z axis (eq. 4.1)
-        b3y = sy * sp * cr - cy * sr
-        b3z = cp * cr
-        thrust = max(fx * b3x + fy * b3y + fz * b3z, 0.0)
+        # U₁ = F·b₃ with b₃ the measured body z axis (the thrust direction of eq. 4.1)
+        thrust = max(fx * (cy * sp * cr + sy * sr) + fy * (sy * sp * cr - cy * sr)
+                     + fz * cp * cr, 0.0)
 
-        # attitude loop: torques about the body axes (N·m)
-        e_a = np.array([roll_c - roll, pitch_c - pitch, err[3]])
-        ed_a = np.array([-rates[0], -rates[1], err_rate[3]])
-        s_a = ed_a + self._alpha_a * e_a
-        y_a = np.array([0.0, 0.0, acc[3]]) + self._alpha_a * ed_a
+        # attitude loop: torques (N·m); the commands' own rates are taken as 0
+        qr, qp, qy = self._alpha_a
+        ed_a = (-roll_rate, -pitch_rate, edpsi)
+        s_a = [ed_a[0] + qr * (roll_c - roll), ed_a[1] + qp * (pitch_c - pitch),
+               edpsi + qy * epsi]
+        y_a = [qr * ed_a[0], qp * ed_a[1], apsi + qy * edpsi]
         tau = self.attitude.control(k, s_a, y_a)
 
-        u = self._u
-        u[0] = thrust
-        u[1:] = tau
-        s_out = np.concatenate((s_p, s_a[2:]))      # a fresh array: the runner keeps it
-        return mix(u, self.allocation_inv, self._lo, self._hi), {"s": s_out}
+        f = mix((thrust, tau[0], tau[1], tau[2]), self._a_inv, self._lo, self._hi)
+        return f, {"s": np.array((s_p[0], s_p[1], s_p[2], s_a[2]))}
 
     def learn(self, record):
         self.position.learn()
