@@ -28,13 +28,14 @@ import fnmatch
 import json
 import multiprocessing
 import os
+import queue as queue_module
 import signal
 import sys
 import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -186,10 +187,15 @@ def quick_plan() -> list[Job]:
 
 # --- worker side -----------------------------------------------------------------------------
 
-def _init_worker() -> None:
+_PROGRESS = None  # the worker's queue of (stem, finished trials) to the parent
+
+
+def _init_worker(progress=None) -> None:
     # The parent decides when to stop (Ctrl-C reaches the whole process group).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    global _PROGRESS
+    _PROGRESS = progress
 
 
 def run_job(job: Job, directory: Path, figures: bool = True,
@@ -229,7 +235,10 @@ def run_job(job: Job, directory: Path, figures: bool = True,
 
 
 def _worker(job_data: dict[str, Any], directory: str, figures: bool) -> dict[str, Any]:
-    return run_job(Job.from_dict(job_data), Path(directory), figures)
+    job = Job.from_dict(job_data)
+    queue = _PROGRESS
+    on_trial = None if queue is None else (lambda run: queue.put((job.stem, run.iterations)))
+    return run_job(job, Path(directory), figures, on_trial=on_trial)
 
 
 def _entry(job: Job, status: str, message: str, wall: float, run) -> dict[str, Any]:
@@ -389,13 +398,15 @@ def _write(directory: Path, summary: dict[str, Any], entries: dict[str, dict]) -
 def execute(jobs: Sequence[Job], directory: Path, *, workers: int | None = None,
             kind: str = "bench", options: dict[str, Any] | None = None,
             figures: bool = True, resume: bool = False,
-            on_start: Callable[[int, int, Path], None] | None = None,
-            on_done: Callable[[dict[str, Any], int, int], None] | None = None) -> Outcome:
+            on_start: Callable[[list[Job], int, Path], None] | None = None,
+            on_done: Callable[[dict[str, Any], int, int], None] | None = None,
+            on_trial: Callable[[str, int], None] | None = None) -> Outcome:
     """Runs ``jobs`` (those not finished yet when ``resume``) into ``directory``.
 
     ``workers`` defaults to ``os.cpu_count()``; with one worker or one job the work runs
-    in this process. ``on_start(pending, workers, directory)`` is called once before the
-    first job, ``on_done(entry, done, pending)`` after every job.
+    in this process. ``on_start(pending jobs, workers, directory)`` is called once before the
+    first job, ``on_done(entry, done, pending)`` after every job and
+    ``on_trial(stem, finished trials)`` after every trial (for progress bars).
     ``summary.json`` is written before the first job (every job ``incomplete``), after
     every job, and at the end — also when stopped by Ctrl-C or SIGTERM.
     """
@@ -432,7 +443,7 @@ def execute(jobs: Sequence[Job], directory: Path, *, workers: int | None = None,
     start = time.perf_counter()
     _write(directory, summary, entries)
     if on_start is not None:
-        on_start(len(pending), n_workers, directory)
+        on_start(list(pending), n_workers, directory)
     interrupted: int | None = None
     done = 0
 
@@ -448,11 +459,13 @@ def execute(jobs: Sequence[Job], directory: Path, *, workers: int | None = None,
         try:
             if n_workers == 1 or len(pending) <= 1:
                 for job in pending:
-                    record(run_job(job, directory, figures))
+                    trial_cb = None if on_trial is None else (
+                        lambda run, stem=job.stem: on_trial(stem, run.iterations))
+                    record(run_job(job, directory, figures, on_trial=trial_cb))
                     if "signum" in received:  # the runner stopped at the signal
                         raise KeyboardInterrupt
             else:
-                _pool_run(pending, directory, n_workers, figures, record, entries)
+                _pool_run(pending, directory, n_workers, figures, record, on_trial)
         except KeyboardInterrupt:
             interrupted = received.get("signum", signal.SIGINT)
     with _signals_ignored():
@@ -469,27 +482,44 @@ def execute(jobs: Sequence[Job], directory: Path, *, workers: int | None = None,
     return Outcome(directory, summary, interrupted)
 
 
+def _drain(queue, on_trial: Callable[[str, int], None] | None) -> None:
+    while True:
+        try:
+            stem, trials = queue.get_nowait()
+        except (queue_module.Empty, OSError, ValueError, EOFError):
+            return
+        if on_trial is not None:
+            on_trial(stem, trials)
+
+
 def _pool_run(pending: Sequence[Job], directory: Path, n_workers: int, figures: bool,
               record: Callable[[dict[str, Any]], None],
-              entries: dict[str, dict[str, Any]]) -> None:
+              on_trial: Callable[[str, int], None] | None) -> None:
     saved = {v: os.environ.get(v) for v in _THREAD_VARS}
     for v in _THREAD_VARS:  # inherited by the spawned workers
         os.environ[v] = "1"
-    executor = ProcessPoolExecutor(max_workers=n_workers,
-                                   mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_init_worker)
+    ctx = multiprocessing.get_context("spawn")
+    progress = ctx.Queue() if on_trial is not None else None
+    executor = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx,
+                                   initializer=_init_worker, initargs=(progress,))
     try:
         futures = {executor.submit(_worker, job.to_dict(), str(directory), figures): job
                    for job in pending}
-        for future in as_completed(futures):
-            job = futures[future]
-            try:
-                entry = future.result()
-            except BrokenProcessPool as err:
-                entry = _entry(job, "failed", f"worker process died: {err}", 0.0, None)
-            record(entry)
+        waiting = set(futures)
+        while waiting:
+            finished, waiting = wait(waiting, timeout=0.25, return_when=FIRST_COMPLETED)
+            if progress is not None:
+                _drain(progress, on_trial)
+            for future in finished:
+                job = futures[future]
+                try:
+                    entry = future.result()
+                except BrokenProcessPool as err:
+                    entry = _entry(job, "failed", f"worker process died: {err}", 0.0, None)
+                record(entry)
     except BaseException:
-        _stop_pool(executor)
+        with _signals_ignored():  # a second Ctrl-C must not leave workers running
+            _stop_pool(executor)
         raise
     else:
         executor.shutdown(wait=True)
@@ -552,27 +582,43 @@ def _split(items: Sequence[str] | None) -> list[str] | None:
 
 
 class _Reporter:
-    """Progress of finished jobs: a bar on a terminal, one line per job otherwise."""
+    """Progress: a bar over every trial of every job on a terminal (the note names the
+    last finished job), one line per finished job otherwise; nothing when quiet."""
 
     def __init__(self, label: str, quiet: bool):
         self.label, self.quiet = label, quiet
         self.bar = None
+        self.trials: dict[str, int] = {}
+        self.jobs = (0, 0)
+        self.note = ""
 
-    def start(self, total: int, workers: int, directory: Path) -> None:
+    def start(self, pending: list[Job], workers: int, directory: Path) -> None:
         from ilc_mj.cli import Progress
 
         if not self.quiet:
-            print(f"{self.label}: {total} jobs on {workers} worker"
-                  f"{'s' if workers != 1 else ''} -> {directory}", flush=True)
-        self.bar = Progress(total, self.label, self.quiet)
+            print(f"{self.label}: {len(pending)} jobs, {sum(j.iterations for j in pending)} "
+                  f"trials on {workers} worker{'s' if workers != 1 else ''} -> {directory}",
+                  flush=True)
+        self.bar = Progress(sum(j.iterations for j in pending), f"{self.label} trials",
+                            self.quiet)
+        self.jobs = (0, len(pending))
+
+    def trial(self, stem: str, finished: int) -> None:
+        step = finished - self.trials.get(stem, 0)
+        self.trials[stem] = finished
+        if self.bar is not None and self.bar.enabled and step > 0:
+            self.bar.update(step, note=f"· jobs {self.jobs[0]}/{self.jobs[1]} {self.note}")
 
     def done(self, entry: dict[str, Any], done: int, total: int) -> None:
         conv = entry.get("converged_at")
         note = (f"{entry['task']} · {entry['controller']}: {entry['status']}"
                 + (f", converged at {conv}" if conv else "")
                 + f" ({entry.get('wall_time_s') or 0:.1f} s)")
+        self.jobs = (done, total)
+        self.note = f"· {note}"[:56].ljust(56)
         if self.bar is not None and self.bar.enabled:
-            self.bar.update(note=note[:60].ljust(60))
+            if self.bar.done < self.bar.total:
+                self.bar.update(0, note=f"· jobs {done}/{total} {self.note}")
         elif not self.quiet:
             print(f"  [{done}/{total}] {note}", flush=True)
 
@@ -637,7 +683,7 @@ def cmd_bench(args) -> int:
     reporter = _Reporter("bench", args.quiet)
     outcome = execute(jobs, directory, workers=args.jobs, kind="bench", options=options,
                       resume=bool(args.resume), on_start=reporter.start,
-                      on_done=reporter.done)
+                      on_done=reporter.done, on_trial=reporter.trial)
     if outcome.interrupted_by is not None:
         _report_interrupt(outcome)
         return outcome.exit_code
@@ -681,7 +727,8 @@ def cmd_compare(args) -> int:
     options = {"task": args.task, "controllers": [j.controller for j in jobs],
                "iterations": args.iterations, "set": list(args.set or [])}
     outcome = execute(jobs, directory, workers=args.jobs, kind="compare", options=options,
-                      figures=False, on_start=reporter.start, on_done=reporter.done)
+                      figures=False, on_start=reporter.start, on_done=reporter.done,
+                      on_trial=reporter.trial)
     if outcome.interrupted_by is not None:
         _report_interrupt(outcome)
         return outcome.exit_code

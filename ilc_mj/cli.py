@@ -152,6 +152,9 @@ def _cmd_run(args) -> int:
 
     sets = parse_set(args.set or [])
     if args.controller is None:
+        if args.rrd or args.spawn or args.connect is not None:
+            raise IlcError("--rrd / --spawn / --connect record a controller's trials; "
+                           "give --controller")
         spec = load_task(args.task, **sets)
         return _open_loop_run(spec, args.quiet)
     spec = load_task(args.task, **controller_overrides(args.controller, sets))

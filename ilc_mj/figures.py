@@ -44,8 +44,13 @@ def resolve_trials(run: Run, trials: Sequence[int]) -> list[int]:
 
 
 def _new_figure(rows: int, width: float = 7.5, row_height: float = 2.4) -> Figure:
-    fig = Figure(figsize=(width, 0.6 + row_height * rows), dpi=DPI, layout="constrained")
+    # Fixed margins (in inches, converted to fractions): constrained layout would cost
+    # about half the drawing time of a figure.
+    height = 0.9 + row_height * rows
+    fig = Figure(figsize=(width, height), dpi=DPI)
     FigureCanvasAgg(fig)
+    fig.subplots_adjust(left=0.9 / width, right=1 - 0.2 / width, bottom=0.5 / height,
+                        top=1 - 0.35 / height, hspace=0.45 * 2.4 / row_height)
     return fig
 
 

@@ -81,6 +81,8 @@ def _expect_cell(entry: dict[str, Any], run: Run | None) -> str:
 
     conv = metrics.converged_at(run.max_error, tol) if run.iterations else None
     ok = conv is not None and conv <= within
+    if not ok and run.iterations < within:
+        return f"— (≤ {within}; {run.iterations} run)"
     return f"{'yes' if ok else '**no**'} (≤ {within})"
 
 
@@ -112,8 +114,8 @@ def table_rows(group: Sequence[tuple[dict, Run | None]]) -> tuple[list[str], lis
         "RMS e last", "max \\|u\\| last", "iterations", "expect", "status"]
     rows = []
     for entry, run in group:
-        name = entry["controller"] + (" (baseline)" if entry.get("baseline") else "")
-        row = [entry["task"], f"{name} ({entry.get('law', '')})"]
+        law = entry.get("law", "") + (", baseline" if entry.get("baseline") else "")
+        row = [entry["task"], f"{entry['controller']} ({law})"]
         row += [_thesis_value(entry["thesis"][k]) if k in entry.get("thesis", {}) else "—"
                 for k in keys]
         if run is not None and run.iterations:

@@ -15,13 +15,16 @@ start of the trial). Entities of one run, under ``/<task>/<controller>`` (e.g.
 ``metrics/tolerance``               one row per iteration (``iteration`` timeline only)
 ``scene/trial_<iii>/<body>``        Transform3D per body (MuJoCo ``xpos``/``xquat``) with its
                                     geoms below it as static boxes / capsules / spheres
+                                    (trials before the last drawn translucent)
 ``info``                            a TextDocument: the run's summary
 
 A trial's series are sent once per trial with ``send_columns`` (never per step), with
-both timelines; a trial longer than ``MAX_SAMPLES`` is decimated by an integer stride in
-the recording (the saved ``.npz`` keeps every sample). The scene is sampled at
-``SCENE_RATE_HZ`` by :class:`SceneRecorder`, an environment wrapper, for the trials it is
-asked to keep (by default 1, 2 and the last, as in the figures).
+both timelines. To keep a recording of the whole benchmark small they are decimated by an
+integer stride to about ``SERIES_RATE_HZ`` (at least ``MIN_SAMPLES``, at most
+``MAX_SAMPLES`` per trial); the saved ``.npz`` keeps every sample and the metrics come
+from it. The scene is sampled at ``SCENE_RATE_HZ`` (at most ``MAX_FRAMES`` per trial) by
+:class:`SceneRecorder`, an environment wrapper, for the trials it is asked to keep (by
+default 1, 2 and the last, as in the figures).
 """
 
 from __future__ import annotations
@@ -40,8 +43,11 @@ import rerun.blueprint as rrb
 from ilc_mj.results import Run, atomic_write
 
 APPLICATION_ID = "ilc_mj"
-SCENE_RATE_HZ = 50.0
-MAX_SAMPLES = 1000
+SERIES_RATE_HZ = 20.0   # recorded samples per second of trial time (decimated)
+MIN_SAMPLES = 400       # … but never fewer per trial (short trials keep more detail)
+MAX_SAMPLES = 1000      # … nor more
+SCENE_RATE_HZ = 25.0    # body poses per second of trial time
+MAX_FRAMES = 400        # … at most, per trial
 #: MuJoCo geom group 3 and above hold collision-only geoms (Menagerie convention)
 VISUAL_GROUPS = (0, 1, 2)
 
@@ -196,11 +202,13 @@ class SceneRecorder:
         self.geometry = SceneGeometry.from_model(env.physics.model)
         self.keep = None if trials is None else frozenset(trials)
         dt = float(env.control_timestep())
-        self.stride = max(1, round(1.0 / (rate_hz * dt)))
+        duration = env.task.spec.duration if hasattr(env, "task") else 0.0
+        rate = min(rate_hz, MAX_FRAMES / duration) if duration > 0 else rate_hz
+        self.stride = max(1, round(1.0 / (rate * dt)))
         self.trial = 0
         self._k = 0
         self._samples: list[tuple[float, np.ndarray, np.ndarray]] = []
-        self.trials: dict[int, TrialPoses] = {}
+        self._done: dict[int, TrialPoses] = {}
 
     def _recording(self) -> bool:
         return self.keep is None or self.trial in self.keep
@@ -220,7 +228,7 @@ class SceneRecorder:
     def reset(self):
         current = self._current()
         if current is not None:
-            self.trials[self.trial] = current
+            self._done[self.trial] = current
         self._samples = []
         self.trial += 1
         self._k = 0
@@ -238,11 +246,11 @@ class SceneRecorder:
 
     def poses(self, trial: int) -> TrialPoses | None:
         """Returns the poses of ``trial`` if it was kept (the running trial included)."""
-        return self._current() if trial == self.trial else self.trials.get(trial)
+        return self._current() if trial == self.trial else self._done.get(trial)
 
     def scene(self) -> Scene:
         """Returns the geometry and the poses of every kept trial so far."""
-        trials = dict(self.trials)
+        trials = dict(self._done)
         current = self._current()
         if current is not None:
             trials[self.trial] = current
@@ -306,8 +314,11 @@ class Recording:
         self.close(keep=exc_type is None)
 
 
-def _stride(n: int, max_samples: int) -> int:
-    return max(1, -(-n // max_samples))
+def series_stride(n: int, dt: float) -> int:
+    """Returns the decimation stride of a trial of ``n`` samples of ``dt`` s in a
+    recording: about ``SERIES_RATE_HZ``, between ``MIN_SAMPLES`` and ``MAX_SAMPLES``."""
+    target = min(max(round(n * dt * SERIES_RATE_HZ), MIN_SAMPLES), MAX_SAMPLES)
+    return max(1, -(-n // target))
 
 
 def _series_names(run: Run, kind: str) -> list[str]:
@@ -322,10 +333,10 @@ class RunLogger:
     (live) or :meth:`log_run` for a finished run (from saved results)."""
 
     def __init__(self, stream: rr.RecordingStream, run: Run, geometry: SceneGeometry | None,
-                 max_samples: int = MAX_SAMPLES):
+                 full_rate: bool = False):
         self.stream = stream
         self.prefix = entity_prefix(run.task, run.controller)
-        self.max_samples = max_samples
+        self.full_rate = full_rate
         self.geometry = geometry
         self._static_done = False
         self._series_done: set[str] = set()
@@ -354,13 +365,15 @@ class RunLogger:
             _log_geoms(s, f"{p}/scene/world", self.geometry, 0)
         self._static_done = True
 
-    def log_trial(self, run: Run, trial: int, poses: TrialPoses | None = None) -> None:
-        """Logs trial ``trial`` (from 1) of ``run``: its series, metrics and scene."""
+    def log_trial(self, run: Run, trial: int, poses: TrialPoses | None = None,
+                  faded: bool = False) -> None:
+        """Logs trial ``trial`` (from 1) of ``run``: its series, metrics and scene
+        (``faded``: its bodies drawn translucent, to set earlier trials off the last)."""
         self._log_static(run)
         s = self.stream
         k = trial - 1
         n = run.t.shape[0]
-        stride = _stride(n, self.max_samples)
+        stride = 1 if self.full_rate else series_stride(n, run.dt)
         t = run.t[::stride]
         m = t.shape[0]
         indexes = [rr.TimeColumn("iteration", sequence=np.full(m, trial, dtype=np.int64)),
@@ -384,7 +397,7 @@ class RunLogger:
                            columns=rr.Scalars.columns(scalars=np.asarray(data)[::stride]))
         self._log_metrics(run, trial)
         if poses is not None and self.geometry is not None:
-            self._log_scene(trial, poses)
+            self._log_scene(trial, poses, faded)
 
     def _log_metrics(self, run: Run, trial: int) -> None:
         k = trial - 1
@@ -402,25 +415,27 @@ class RunLogger:
             self.stream.send_columns(f"{p}/{name}", indexes=index,
                                      columns=rr.Scalars.columns(scalars=data))
 
-    def _log_scene(self, trial: int, poses: TrialPoses) -> None:
+    def _log_scene(self, trial: int, poses: TrialPoses, faded: bool = False) -> None:
         g = self.geometry
         base = f"{self.prefix}/scene/trial_{trial:03d}"
-        m = poses.t.shape[0]
+        every = max(1, -(-poses.t.shape[0] // MAX_FRAMES))
+        t = poses.t[::every]
+        m = t.shape[0]
         indexes = [rr.TimeColumn("iteration", sequence=np.full(m, trial, dtype=np.int64)),
-                   rr.TimeColumn("sim_time", duration=poses.t)]
+                   rr.TimeColumn("sim_time", duration=t)]
         for j, body in enumerate(g.bodies):
             path = f"{base}/{rr.escape_entity_path_part(g.body_names[body])}"
             self.stream.send_columns(
                 path, indexes=indexes,
-                columns=rr.Transform3D.columns(translation=poses.xpos[:, j],
-                                               quaternion=_xyzw(poses.xquat[:, j])))
-            _log_geoms(self.stream, path, g, int(body))
+                columns=rr.Transform3D.columns(translation=poses.xpos[::every, j],
+                                               quaternion=_xyzw(poses.xquat[::every, j])))
+            _log_geoms(self.stream, path, g, int(body), alpha=0.35 if faded else 1.0)
 
     def log_run(self, run: Run, scene: Scene | None = None) -> None:
         """Logs every trial of a finished run (the scene for the trials it has)."""
         for trial in range(1, run.iterations + 1):
             poses = None if scene is None else scene.trials.get(trial)
-            self.log_trial(run, trial, poses)
+            self.log_trial(run, trial, poses, faded=trial < run.iterations)
         self.log_info(run)
 
     def log_info(self, run: Run) -> None:
@@ -440,13 +455,16 @@ class RunLogger:
                         static=True)
 
 
-def _log_geoms(stream: rr.RecordingStream, path: str, g: SceneGeometry, body: int) -> None:
-    """Logs the static geoms of ``body`` under ``path`` (in the body frame)."""
+def _log_geoms(stream: rr.RecordingStream, path: str, g: SceneGeometry, body: int,
+               alpha: float = 1.0) -> None:
+    """Logs the static geoms of ``body`` under ``path`` (in the body frame); ``alpha``
+    scales their opacity."""
     for j in np.flatnonzero(g.geom_body == body):
         name = rr.escape_entity_path_part(g.geom_names[j])
         gtype, size = int(g.geom_type[j]), g.geom_size[j]
         pos, quat = g.geom_pos[j], g.geom_quat[j]
-        colour = np.clip(np.round(g.geom_rgba[j] * 255), 0, 255).astype(np.uint8)
+        rgba = g.geom_rgba[j] * np.array([1.0, 1.0, 1.0, alpha])
+        colour = np.clip(np.round(rgba * 255), 0, 255).astype(np.uint8)
         xyzw = _xyzw(quat)[None]
         if gtype == _GEOM_BOX:
             arch: Any = rr.Boxes3D(half_sizes=[size], centers=[pos], quaternions=xyzw,

@@ -1,0 +1,100 @@
+"""report.md: thesis tables with our numbers beside them, rebuilt from saved results."""
+
+import json
+import shutil
+
+import pytest
+
+from ilc_mj import bench, report
+from ilc_mj.cli import main
+from ilc_mj.config import load_task
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    jobs = bench.plan(["srv02_rigid/sine"], ["pd", "adaptive", "adaptive_off", "p"], 2,
+                      {"horizon_steps": 300})
+    outcome = bench.execute(jobs, out, workers=1)
+    assert outcome.exit_code == 0, outcome.summary
+    report.build(out)
+    return out
+
+
+def test_report_has_a_table_per_thesis_table_with_thesis_numbers(results):
+    text = (results / "report.md").read_text()
+    spec = load_task("srv02_rigid/sine")
+    tables = {c.table or report.OTHER for c in spec.controllers.values()}
+    for name in tables:
+        assert f"## {name}" in text, name
+    assert text.index("## Table 3.2") < text.index(f"## {report.OTHER}")
+    header = next(line for line in text.splitlines() if line.startswith("| task |"))
+    for key in spec.controllers["pd"].thesis:
+        assert f"thesis: {key.replace('_', ' ')}" in header, key
+    for col in ("converged at", "max \\|e\\| trial 1", "max \\|e\\| last", "expect"):
+        assert col in header, col
+    pd_row = next(line for line in text.splitlines() if "| pd (pd) |" in line)
+    cells = [c.strip() for c in pd_row.strip("|").split("|")]
+    thesis = spec.controllers["pd"].thesis
+    assert str(thesis["simulation_iterations"]) in cells
+    assert str(thesis["experiment_iterations"]) in cells
+    assert "adaptive_off (adaptive, baseline)" in text
+
+
+def test_report_numbers_are_ours_from_the_saved_runs(results):
+    from ilc_mj.results import Run
+
+    run = Run.load(results / "runs" / "srv02_rigid_sine__adaptive.json")
+    text = (results / "report.md").read_text()
+    row = next(line for line in text.splitlines() if "| adaptive (adaptive) |" in line)
+    last = run.max_error[-1, 0] * 180 / 3.141592653589793
+    assert f"{last:.4g}°" in row, row
+
+
+def test_report_images_exist(results):
+    text = (results / "report.md").read_text()
+    links = [part.split(")")[0] for part in text.split("](")[1:]]
+    assert links and all((results / link).is_file() for link in links), links
+    assert any("convergence" in link for link in links)
+
+
+def test_report_command_rebuilds_report_and_figures(results, tmp_path, capsys):
+    copy = tmp_path / "copy"
+    shutil.copytree(results, copy)
+    before = (copy / "report.md").read_text()
+    shutil.rmtree(copy / "figures")
+    (copy / "report.md").unlink()
+    (copy / "recording.rrd").unlink(missing_ok=True)
+    assert main(["report", str(copy), "--quiet"]) == 0
+    after = (copy / "report.md").read_text()
+
+    def tables(text):
+        return [line for line in text.splitlines() if line.startswith(("|", "## ", "!["))]
+
+    assert tables(after) == tables(before)
+    assert "recording.rrd" in after
+    assert (copy / "figures" / "srv02_rigid_sine__pd_tracking.png").is_file()
+    assert (copy / "recording.rrd").is_file()
+
+
+def test_report_without_summary_is_exit_2(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "no summary.json" in err and err.strip().count("\n") == 0
+
+
+def test_report_lists_unfinished_jobs(results, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(results, copy)
+    summary = json.loads((copy / "summary.json").read_text())
+    summary["jobs"][-1].update(status="incomplete", message="stopped before it finished")
+    (copy / "summary.json").write_text(json.dumps(summary))
+    text = report.build(copy, figures=False).read_text()
+    assert "## Not finished" in text and "srv02_rigid/sine · p: incomplete" in text
+    assert f"ilc-mj bench --resume {copy}" in text
+
+
+def test_tables_sort_by_thesis_number():
+    names = ["Table 4.1", report.OTHER, "Figs 3.19–3.23", "Table 3.2"]
+    assert sorted(names, key=report._table_key) == ["Table 3.2", "Figs 3.19–3.23",
+                                                    "Table 4.1", report.OTHER]
