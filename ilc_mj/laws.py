@@ -76,3 +76,21 @@ def adaptive_control(s: np.ndarray, h: np.ndarray, theta: np.ndarray, regressor:
     or on a whole trial with a leading time axis.
     """
     return beta * gain_l * s + h + np.einsum("...cp,...p->...c", regressor, theta)
+
+
+def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, dt: float) -> np.ndarray:
+    """Returns x ((N,) or (N, ch)) low-pass filtered along time without phase lag: a 2nd-order
+    Butterworth run forward and backward (the ILC "Q filter"). ``cutoff_hz <= 0``: x.
+
+    The ends are padded by scipy's default odd reflection (a few samples): constants pass
+    unchanged everywhere, ramps away from the ends. (A long odd padding, which would keep
+    ramps exact up to the ends, lets the learned input at t = 0 — where the drone, at
+    rest, cannot follow a reference that starts moving — grow from trial to trial.)
+    """
+    if cutoff_hz <= 0.0:
+        return x
+    from scipy import signal  # imported here: scipy.signal costs ~1.7 s at start-up
+
+    b, a = signal.butter(2, min(cutoff_hz * 2.0 * dt, 0.99))
+    padlen = min(3 * max(len(a), len(b)), x.shape[0] - 1)
+    return signal.filtfilt(b, a, x, axis=0, padtype="odd", padlen=padlen)

@@ -132,10 +132,10 @@ def test_disturbance_learning_and_q_filter():
     w = fx.learn_disturbance(np.zeros(n), s, 0.5, 10.0)
     assert np.allclose(w, 0.5 * s)
     assert np.all(np.abs(fx.learn_disturbance(np.zeros(n), 100 * np.ones(n), 1.0, 2.0)) <= 2.0)
-    q = fx.q_filter_coefficients(1.0, dt)
-    assert fx.q_filter_coefficients(0.0, dt) is None
     fast = 0.01 * np.sin(2 * np.pi * 5.0 * t)
-    w = fx.learn_disturbance(np.zeros(n), s + fast, 0.5, 10.0, q)
+    assert np.array_equal(fx.learn_disturbance(np.zeros(n), s + fast, 0.5, 10.0, 0.0, dt),
+                          0.5 * (s + fast))  # cutoff 0: the thesis' Q = 1
+    w = fx.learn_disturbance(np.zeros(n), s + fast, 0.5, 10.0, 1.0, dt)
     inner = slice(1000, n - 1000)
     assert np.max(np.abs(w[inner] - 0.5 * s[inner])) < 0.05 * 0.5 * 0.01   # slow part kept
     assert np.std(w[inner] - 0.5 * s[inner]) < 0.05 * np.std(0.5 * fast)   # 5 Hz removed

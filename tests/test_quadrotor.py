@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from ilc_mj import laws
 from ilc_mj.config import load_task, task_names
 from ilc_mj.controllers import quadrotor as qr
 from ilc_mj.qdrone import build_model
@@ -123,7 +124,7 @@ def test_sliding_ilc_update_lead_and_rate():
 def test_zero_phase_lowpass_keeps_constants_and_ramps_without_lag():
     t = np.arange(1000)[:, None] * 0.01
     x = np.hstack([np.full_like(t, 1.121), 0.3 * t])
-    out = qr.zero_phase_lowpass(x, 0.8, 0.01)
+    out = laws.zero_phase_lowpass(x, 0.8, 0.01)
     assert out[:, 0] == pytest.approx(x[:, 0], abs=1e-12), "Q must pass constants unchanged"
     inner = slice(200, 800)   # ramps: without lag away from the ends
     assert out[inner, 1] == pytest.approx(x[inner, 1], abs=1e-4), "Q delays a ramp"

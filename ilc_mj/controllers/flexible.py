@@ -47,8 +47,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import butter, filtfilt
 
+from ilc_mj import laws
 from ilc_mj.controllers.base import ILCPolicy, require
 from ilc_mj.deadzone import deadzone_inverse
 from ilc_mj.schema import bounds
@@ -144,25 +144,14 @@ def xi_step(xi: Vec, u_d: float, v: float, s: float, gamma_dz: float, eps0: floa
 
 
 def learn_disturbance(w: np.ndarray, sliding: np.ndarray, phi: float, bound: float,
-                      q_filter: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+                      q_cutoff_hz: float = 0.0, dt: float = 0.0) -> np.ndarray:
     """Returns ŵ_i = Q[ŵ_{i−1} + φ·s_i] (eq. 3.80; eq. 3.81 with r), clipped to ±bound; (N,).
 
-    ``q_filter`` = (b, a) of a low-pass applied forwards and backwards (zero phase), the
-    usual ILC Q-filter; None is the thesis' law as printed (Q = 1).
+    Q is the usual zero-phase ILC Q-filter (:func:`ilc_mj.laws.zero_phase_lowpass`) with
+    cutoff ``q_cutoff_hz`` for samples ``dt`` s apart; 0 is the thesis' law as printed (Q = 1).
     """
-    w_next = w + phi * sliding
-    if q_filter is not None:
-        b, a = q_filter
-        w_next = filtfilt(b, a, w_next, padlen=min(3 * max(len(a), len(b)), len(w_next) - 1))
+    w_next = laws.zero_phase_lowpass(w + phi * sliding, q_cutoff_hz if dt else 0.0, dt)
     return np.clip(w_next, -bound, bound)
-
-
-def q_filter_coefficients(cutoff_hz: float, dt: float, order: int = 2):
-    """Returns (b, a) of a Butterworth low-pass with ``cutoff_hz`` for samples Δ = ``dt`` s,
-    or None for ``cutoff_hz`` = 0 (no filter)."""
-    if cutoff_hz <= 0:
-        return None
-    return butter(order, cutoff_hz, fs=1.0 / dt)
 
 
 # --- gains and policy ------------------------------------------------------------------
@@ -305,9 +294,10 @@ class FlexibleAdaptivePolicy(ILCPolicy):
 
     def learn(self, record):
         g = self.gains
-        q = q_filter_coefficients(g.q_cutoff, self._dt) if self._dt else None
-        self.w_theta = learn_disturbance(self.w_theta, record["s"][:, 0], g.phi, g.w_bound, q)
-        self.w_p = learn_disturbance(self.w_p, record["r"][:, 0], g.phi, g.w_bound, q)
+        self.w_theta = learn_disturbance(self.w_theta, record["s"][:, 0], g.phi, g.w_bound,
+                                         g.q_cutoff, self._dt)
+        self.w_p = learn_disturbance(self.w_p, record["r"][:, 0], g.phi, g.w_bound,
+                                     g.q_cutoff, self._dt)
 
     def end_trial(self) -> None:
         if self._pending:

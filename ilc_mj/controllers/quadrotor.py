@@ -43,7 +43,6 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-from scipy import signal
 
 from ilc_mj import laws
 from ilc_mj.controllers.base import ILCPolicy, require
@@ -119,21 +118,6 @@ def nominal_mixer(plant: str) -> tuple[np.ndarray, np.ndarray]:
 
 # learning law -------------------------------------------------------------------------
 
-def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, dt: float) -> np.ndarray:
-    """Returns x (N, ch) low-pass filtered along time without phase lag: a 2nd-order
-    Butterworth run forward and backward (the ILC "Q filter"). ``cutoff_hz <= 0``: x.
-
-    The ends are padded by scipy's default odd reflection (a few samples): constants pass
-    unchanged everywhere, ramps away from the ends. (A long odd padding, which would keep
-    ramps exact up to the ends, lets the learned input at t = 0 — where the drone, at
-    rest, cannot follow a reference that starts moving — grow from trial to trial.)
-    """
-    if cutoff_hz <= 0.0:
-        return x
-    b, a = signal.butter(2, min(cutoff_hz * 2.0 * dt, 0.99))
-    return signal.filtfilt(b, a, x, axis=0, padtype="odd")
-
-
 def sliding_ilc_update(h: np.ndarray, theta: np.ndarray, s: np.ndarray, regressor: np.ndarray,
                        beta: float, gain_l, gamma, h_bound, theta_bound, lead: int = 0,
                        q_cutoff_hz: float = 0.0, dt: float = 0.01, rho: float = 1.0
@@ -160,8 +144,8 @@ def sliding_ilc_update(h: np.ndarray, theta: np.ndarray, s: np.ndarray, regresso
     """
     s_lead = rho * laws.shift_ahead(s, lead)
     y_lead = laws.shift_ahead(regressor, lead)
-    h_next = zero_phase_lowpass(h + beta * np.asarray(gain_l) * s_lead, q_cutoff_hz, dt)
-    theta_next = zero_phase_lowpass(theta + beta * np.asarray(gamma) * y_lead * s_lead,
+    h_next = laws.zero_phase_lowpass(h + beta * np.asarray(gain_l) * s_lead, q_cutoff_hz, dt)
+    theta_next = laws.zero_phase_lowpass(theta + beta * np.asarray(gamma) * y_lead * s_lead,
                                     q_cutoff_hz, dt)
     return laws.project(h_next, h_bound), laws.project(theta_next, theta_bound)
 
