@@ -126,8 +126,7 @@ def plan(tasks: Sequence[str] | None = None, controllers: Sequence[str] | None =
     (task keys, or gains of each controller). With ``require_all``, every name in
     ``controllers`` must exist in every task (``compare``).
     """
-    from ilc_mj.cli import controller_overrides
-    from ilc_mj.config import load_task, task_names, task_path
+    from ilc_mj.config import controller_overrides, load_task, task_names, task_path
 
     for name in tasks or ():
         if not any(ch in name for ch in "*?["):

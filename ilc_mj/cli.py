@@ -54,19 +54,6 @@ def parse_set(items: Sequence[str]) -> dict[str, object]:
     return out
 
 
-def controller_overrides(controller: str, sets: dict[str, object]) -> dict[str, object]:
-    """Maps ``--set`` keys onto task keys: a plain key (``gamma``) is a gain of the chosen
-    controller; a dotted or top-level task key (``deadzone.b_r``, ``horizon_steps``) is
-    passed through."""
-    from ilc_mj.config import _TOP_KEYS
-
-    out = {}
-    for key, value in sets.items():
-        head = key.split(".")[0]
-        out[key if head in _TOP_KEYS else f"controllers.{controller}.{key}"] = value
-    return out
-
-
 def format_iteration_row(run, k: int) -> str:
     """Returns the table row of iteration k (0-based) of a run."""
     scale = run.display_scale()
@@ -148,7 +135,7 @@ def _open_loop_run(spec, quiet: bool) -> int:
 
 
 def _cmd_run(args) -> int:
-    from ilc_mj.config import load_task
+    from ilc_mj.config import controller_overrides, load_task
 
     sets = parse_set(args.set or [])
     if args.controller is None:

@@ -302,6 +302,17 @@ def _apply_overrides(raw: dict, overrides: Mapping[str, Any]) -> dict:
     return _merge(raw, nested)
 
 
+def controller_overrides(controller: str, sets: Mapping[str, Any]) -> dict[str, Any]:
+    """Maps ``--set`` keys onto task keys: a plain key (``gamma``) is a gain of the chosen
+    controller; a dotted or top-level task key (``deadzone.b_r``, ``horizon_steps``) is
+    passed through."""
+    out = {}
+    for key, value in sets.items():
+        head = key.split(".")[0]
+        out[key if head in _TOP_KEYS else f"controllers.{controller}.{key}"] = value
+    return out
+
+
 def parse_task(raw: Mapping[str, Any], name: str, where: str) -> TaskSpec:
     """Validates a task table (already read from TOML) and returns its TaskSpec."""
     check_keys(raw, _TOP_KEYS, where)
