@@ -19,8 +19,12 @@ from dm_control.rl import control
 from ilc_mj.config import DeadZoneSpec
 
 
-def deadzone(v, b_r: float, b_l: float, m_r: float, m_l: float) -> np.ndarray:
-    """Returns DZ(v): the actuator's output for the command v."""
+def deadzone(v, b_r: float, b_l: float, m_r: float, m_l: float):
+    """Returns DZ(v): the actuator's output for the command v (a float for a scalar v,
+    else an array; the scalar branch is the wrapper's per-step path)."""
+    if np.ndim(v) == 0:
+        v = float(v)
+        return m_r * (v - b_r) if v >= b_r else (m_l * (v - b_l) if v <= b_l else 0.0)
     v = np.asarray(v, dtype=float)
     return np.where(v >= b_r, m_r * (v - b_r), np.where(v <= b_l, m_l * (v - b_l), 0.0))
 
@@ -67,9 +71,8 @@ class DeadZoneWrapper(dm_env.Environment):
         """Returns the action after the dead-zone (what reaches the actuators)."""
         out = np.array(action, dtype=float, copy=True).reshape(-1)
         s = self.deadzone_spec
-        for c in self._channels:  # a few channels: scalar branches beat np.where here
-            v = float(out[c])
-            out[c] = s.m_r * (v - s.b_r) if v >= s.b_r else (s.m_l * (v - s.b_l) if v <= s.b_l else 0.0)
+        for c in self._channels:  # a few channels: the scalar path beats np.where here
+            out[c] = deadzone(out[c], s.b_r, s.b_l, s.m_r, s.m_l)
         return out
 
     def step(self, action):

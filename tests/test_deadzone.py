@@ -46,3 +46,9 @@ def test_deadzone_off_override():
     env.reset()
     env.step(np.array([0.2]))
     assert env.physics.data.ctrl[0] == pytest.approx(0.2)
+
+
+def test_scalar_and_array_paths_agree():
+    v = np.linspace(-2, 2, 81)
+    np.testing.assert_array_equal([deadzone(x, **BENCH) for x in v], deadzone(v, **BENCH))
+    assert isinstance(deadzone(0.5, **BENCH), float)

@@ -127,7 +127,7 @@ def sliding_ilc_update(h: np.ndarray, theta: np.ndarray, s: np.ndarray, regresso
     H_{i+1} = Proj(Q[H_i + ρ·β·L·s_i(· + lead)]) (eqs. 4.13–4.14) and
     Θ̂_{i+1} = Proj(Q[Θ̂_i + ρ·β·Γ·Y·s_i(· + lead)]) (eqs. 4.26–4.27 with the SPEC's "≥" in
     the first case; Γ = 0: no parameter learning). ``lead`` (samples), the zero-phase
-    low-pass Q (:func:`zero_phase_lowpass`) and the learning-rate ratio ρ are our
+    low-pass Q (:func:`ilc_mj.laws.zero_phase_lowpass`) and the learning-rate ratio ρ are our
     additions, where the thesis leaves the filter open: its continuous-time proof has H
     act at once, but here H reaches the position through the attitude loop and the 40 ms
     rotor lag, and the plain law (lead 0, Q off, ρ = 1) grows the error from iteration 3
@@ -146,7 +146,7 @@ def sliding_ilc_update(h: np.ndarray, theta: np.ndarray, s: np.ndarray, regresso
     y_lead = laws.shift_ahead(regressor, lead)
     h_next = laws.zero_phase_lowpass(h + beta * np.asarray(gain_l) * s_lead, q_cutoff_hz, dt)
     theta_next = laws.zero_phase_lowpass(theta + beta * np.asarray(gamma) * y_lead * s_lead,
-                                    q_cutoff_hz, dt)
+                                         q_cutoff_hz, dt)
     return laws.project(h_next, h_bound), laws.project(theta_next, theta_bound)
 
 
