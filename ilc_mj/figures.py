@@ -69,15 +69,6 @@ def _finish(fig: Figure, path: str | Path | None) -> Figure:
     return fig
 
 
-def _unit(run: Run, channel: int) -> str:
-    return "deg" if run.angular[channel] else _linear_unit(run)
-
-
-def _linear_unit(run: Run) -> str:
-    # Outputs that are not angles are positions in m (SPEC §2: SI units throughout).
-    return "m"
-
-
 def _title(run: Run, what: str) -> str:
     return f"{run.task} · {run.controller} ({run.law}): {what}"
 
@@ -108,7 +99,7 @@ def plot_tracking(run: Run, trials: Sequence[int] = (1, 2, -1),
                   path: str | Path | None = None) -> Figure:
     """Plots y_d (dashed) and y at the given trials, one panel per output channel."""
     scale = run.display_scale()
-    units = [_unit(run, c) for c in range(len(run.outputs))]
+    units = run.display_units()
     return _channel_plot(run, {"data": run.y}, trials, "tracking", run.y_d, run.outputs,
                          scale, units, path)
 
@@ -117,7 +108,7 @@ def plot_error(run: Run, trials: Sequence[int] = (1, 2, -1),
                path: str | Path | None = None) -> Figure:
     """Plots e = y_d − y over time at the given trials, one panel per output channel."""
     scale = run.display_scale()
-    units = [_unit(run, c) for c in range(len(run.outputs))]
+    units = run.display_units()
     return _channel_plot(run, {"data": run.e}, trials, "tracking error e = y_d − y", None,
                          run.outputs, scale, units, path)
 

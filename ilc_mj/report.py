@@ -50,13 +50,9 @@ def _fmt(x: float | None, digits: int = 4) -> str:
     return f"{x:.{digits}g}"
 
 
-def _unit(angular: bool) -> str:
-    return "°" if angular else " m"
-
-
 def _channels(run: Run, values: np.ndarray) -> str:
     """Formats per-channel display values: ``0.392°`` or ``x 0.012 m, z 0.03 m``."""
-    units = [_unit(a) for a in run.angular]
+    units = ["°" if u == "deg" else f" {u}" for u in run.display_units()]
     if len(values) == 1:
         return f"{_fmt(float(values[0]))}{units[0]}"
     return ", ".join(f"{o} {_fmt(float(v))}{u}"

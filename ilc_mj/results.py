@@ -128,6 +128,11 @@ class Run:
         """Returns per-output factors to the display unit (deg for angles, else 1)."""
         return np.where(np.asarray(self.angular, dtype=bool), 180.0 / np.pi, 1.0)
 
+    def display_units(self) -> list[str]:
+        """Returns each output's display unit: ``deg`` for angles, else ``m`` (SPEC §2:
+        every other tracked output is a position in SI units)."""
+        return ["deg" if a else "m" for a in self.angular]
+
     def summary(self) -> dict[str, Any]:
         """Returns the JSON-ready summary: identity, status and per-trial metrics."""
         scale = self.display_scale()
