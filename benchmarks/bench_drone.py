@@ -17,7 +17,7 @@ import numpy as np
 
 import ilc_mj
 from ilc_mj.config import load_task
-from ilc_mj.runner import run_controller
+from ilc_mj.run.runner import run_controller
 
 TARGET_S = 15.0
 TRIALS = 10
@@ -43,12 +43,21 @@ def main(argv: list[str] | None = None) -> int:
     run = run_controller(spec, controller, iterations=TRIALS)
     seconds = run.wall_time
     env_s = env_only_seconds(spec, TRIALS)
-    print(json.dumps({
-        "task": task, "controller": controller, "trials": TRIALS,
-        "trial_seconds": spec.duration, "seconds": round(seconds, 2),
-        "environment_only_seconds": round(env_s, 2), "target_seconds": TARGET_S,
-        "ratio_to_target": round(seconds / TARGET_S, 3), "converged_at": run.converged_at,
-    }))
+    print(
+        json.dumps(
+            {
+                "task": task,
+                "controller": controller,
+                "trials": TRIALS,
+                "trial_seconds": spec.duration,
+                "seconds": round(seconds, 2),
+                "environment_only_seconds": round(env_s, 2),
+                "target_seconds": TARGET_S,
+                "ratio_to_target": round(seconds / TARGET_S, 3),
+                "converged_at": run.converged_at,
+            }
+        )
+    )
     return 0 if seconds <= TARGET_S else 1
 
 

@@ -16,8 +16,8 @@ import time
 import numpy as np
 
 import ilc_mj
-from ilc_mj.controllers import make_policy
-from ilc_mj.runner import run_controller
+from ilc_mj.control.registry import make_policy
+from ilc_mj.run.runner import run_controller
 
 TASK = "srv02_flex/sine"
 TARGET_S = 60.0
@@ -56,20 +56,26 @@ def main(argv: list[str] | None = None) -> int:
     run = run_controller(spec, args.controller, args.iterations)
     seconds = time.perf_counter() - start
     per_trial = seconds / max(run.iterations, 1)
-    print(f"{TASK} · {args.controller}: {run.iterations} trials of {spec.duration:g} s "
-          f"({spec.horizon_steps} steps each) in {seconds:.1f} s ({per_trial:.2f} s/trial, "
-          f"{per_trial / spec.horizon_steps * 1e6:.0f} µs/step); status {run.status}")
+    print(
+        f"{TASK} · {args.controller}: {run.iterations} trials of {spec.duration:g} s "
+        f"({spec.horizon_steps} steps each) in {seconds:.1f} s ({per_trial:.2f} s/trial, "
+        f"{per_trial / spec.horizon_steps * 1e6:.0f} µs/step); status {run.status}"
+    )
     scaled = per_trial * 10
-    print(f"10 trials: {scaled:.1f} s = {scaled / TARGET_S:.2f} × the {TARGET_S:g} s target "
-          f"({'met' if scaled <= TARGET_S else 'NOT met'})")
+    print(
+        f"10 trials: {scaled:.1f} s = {scaled / TARGET_S:.2f} × the {TARGET_S:g} s target "
+        f"({'met' if scaled <= TARGET_S else 'NOT met'})"
+    )
     if args.breakdown:
         env_s = time_env_only(spec)
         pol_s = time_policy_only(spec, args.controller)
         rest = per_trial - env_s - pol_s
         n = spec.horizon_steps
-        print(f"per trial: env.step {env_s:.2f} s ({env_s / n * 1e6:.0f} µs/step), "
-              f"policy.act {pol_s:.2f} s ({pol_s / n * 1e6:.0f} µs/step), "
-              f"runner + policy bookkeeping {rest:.2f} s ({rest / n * 1e6:.0f} µs/step)")
+        print(
+            f"per trial: env.step {env_s:.2f} s ({env_s / n * 1e6:.0f} µs/step), "
+            f"policy.act {pol_s:.2f} s ({pol_s / n * 1e6:.0f} µs/step), "
+            f"runner + policy bookkeeping {rest:.2f} s ({rest / n * 1e6:.0f} µs/step)"
+        )
     return 0
 
 

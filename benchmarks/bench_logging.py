@@ -28,8 +28,8 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "disable")
 
 import ilc_mj  # noqa: E402
-from ilc_mj import rrlog  # noqa: E402
-from ilc_mj.runner import run_controller  # noqa: E402
+from ilc_mj.bench import rrlog  # noqa: E402
+from ilc_mj.run.runner import run_controller  # noqa: E402
 
 
 def plain(spec, controller: str, iterations: int, tmp: Path) -> None:
@@ -38,8 +38,7 @@ def plain(spec, controller: str, iterations: int, tmp: Path) -> None:
 
 def live(spec, controller: str, iterations: int, tmp: Path) -> None:
     logger = rrlog.LiveRun(spec, controller, path=tmp / "live.rrd")
-    run = run_controller(spec, controller, iterations, on_trial=logger.on_trial,
-                         env=logger.env)
+    run = run_controller(spec, controller, iterations, on_trial=logger.on_trial, env=logger.env)
     logger.close(run)
 
 
@@ -76,11 +75,15 @@ def main(argv: list[str] | None = None) -> int:
                 cpu[name] = min(cpu.get(name, float("inf")), c)
                 wall[name] = min(wall.get(name, float("inf")), w)
         sizes = {p.name: p.stat().st_size for p in Path(tmp).glob("*.rrd")}
-    print(f"{args.task} · {args.controller}: {iterations} iterations × "
-          f"{spec.horizon_steps} steps, best of {args.repeat}")
+    print(
+        f"{args.task} · {args.controller}: {iterations} iterations × "
+        f"{spec.horizon_steps} steps, best of {args.repeat}"
+    )
     for name in cpu:
-        print(f"  {name:6s} CPU {cpu[name]:7.2f} s (ratio {cpu[name] / cpu['plain']:5.3f})   "
-              f"wall {wall[name]:7.2f} s (ratio {wall[name] / wall['plain']:5.3f})")
+        print(
+            f"  {name:6s} CPU {cpu[name]:7.2f} s (ratio {cpu[name] / cpu['plain']:5.3f})   "
+            f"wall {wall[name]:7.2f} s (ratio {wall[name] / wall['plain']:5.3f})"
+        )
     print("  recordings: " + ", ".join(f"{k} {v / 1e6:.2f} MB" for k, v in sizes.items()))
     worst = max(cpu["live"], cpu["bench"]) / cpu["plain"]
     print(f"worst CPU ratio {worst:.3f} (target <= 1.10)")

@@ -19,8 +19,8 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import ilc_mj  # noqa: E402
-from ilc_mj.controllers import make_policy  # noqa: E402
-from ilc_mj.runner import run_trials  # noqa: E402
+from ilc_mj.control.registry import make_policy  # noqa: E402
+from ilc_mj.run.runner import run_trials  # noqa: E402
 
 TARGETS = {"p": 2.0, "pd": 2.0, "adaptive": 3.0}
 
@@ -73,8 +73,10 @@ def main() -> int:
 
         rows.append((f"runner {name} ({ctrl.law})", best(go, args.repeat) / steps * 1e6))
 
-    print(f"{args.task}: {n} steps per trial, {n_sub} physics steps per control step, "
-          f"{args.trials} trials, best of {args.repeat}")
+    print(
+        f"{args.task}: {n} steps per trial, {n_sub} physics steps per control step, "
+        f"{args.trials} trials, best of {args.repeat}"
+    )
     print(f"{'':28} {'µs/step':>9} {'× env.step':>11} {'target':>7}")
     ok = True
     for label, us in rows:

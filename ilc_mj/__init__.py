@@ -1,7 +1,7 @@
 """ilc_mj: a MuJoCo physics-backed benchmark suite for iterative learning control.
 
-    env = ilc_mj.load("srv02_rigid/sine")            # a dm_control Environment
-    spec = ilc_mj.load_task("srv02_rigid/sine")      # the validated task file
+env = ilc_mj.load("srv02_rigid/sine")            # a dm_control Environment
+spec = ilc_mj.load_task("srv02_rigid/sine")      # the validated task file
 """
 
 from __future__ import annotations
@@ -12,27 +12,29 @@ import os
 # dm_control viewer sets MUJOCO_GL=glfw (or egl) before importing.
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-from ilc_mj.config import TaskSpec, load_task, task_names  # noqa: E402
+from ilc_mj.config import load_task, task_names  # noqa: E402
+from ilc_mj.env import make  # noqa: E402
+from ilc_mj.env.spec import TaskSpec  # noqa: E402
 from ilc_mj.errors import ConfigError, DivergenceError, IlcError, UnknownTaskError  # noqa: E402
+from ilc_mj.run.results import Run  # noqa: E402
+from ilc_mj.run.runner import run_controller, run_trials  # noqa: E402
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "ConfigError", "DivergenceError", "IlcError", "TaskSpec", "UnknownTaskError",
-    "load", "load_task", "make", "task_names",
+    "ConfigError",
+    "DivergenceError",
+    "IlcError",
+    "Run",
+    "TaskSpec",
+    "UnknownTaskError",
+    "load",
+    "load_task",
+    "make",
+    "run_controller",
+    "run_trials",
+    "task_names",
 ]
-
-
-def make(spec: TaskSpec):
-    """Returns the environment of a validated task: the plant's dm_control Environment,
-    wrapped in the dead-zone when the task declares one."""
-    from ilc_mj.deadzone import DeadZoneWrapper
-    from ilc_mj.tracking import make_environment
-
-    env = make_environment(spec)
-    if spec.deadzone is not None:
-        env = DeadZoneWrapper(env, spec.deadzone)
-    return env
 
 
 def load(name: str, **overrides):

@@ -8,50 +8,35 @@ line on stderr and returns 2.
 from __future__ import annotations
 
 import argparse
+import difflib
+import signal
 import sys
-import tomllib
+import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
+from ilc_mj.bench import report
+from ilc_mj.bench.execute import Outcome, execute
+from ilc_mj.bench.layout import (
+    FIGURES,
+    FINISHED,
+    RECORDING,
+    SUMMARY,
+    finished_runs,
+    new_run_id,
+    read_summary,
+    write_recording,
+)
+from ilc_mj.bench.plan import Job, plan, quick_plan
+from ilc_mj.bench.rrlog import LiveRun
+from ilc_mj.config import controller_overrides, load_task, parse_set, task_names
+from ilc_mj.env import make
 from ilc_mj.errors import ConfigError, IlcError
-
-
-class Progress:
-    """A one-line progress bar on stderr (silent when ``quiet`` or not a terminal)."""
-
-    def __init__(self, total: int, label: str, quiet: bool = False):
-        self.total, self.label = total, label
-        self.enabled = not quiet and sys.stderr.isatty()
-        self.done = 0
-
-    def update(self, n: int = 1, note: str = "") -> None:
-        self.done += n
-        if self.enabled:
-            width = 24
-            filled = int(width * self.done / max(self.total, 1))
-            sys.stderr.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] "
-                             f"{self.done}/{self.total} {note}")
-            if self.done >= self.total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-
-
-def parse_set(items: Sequence[str]) -> dict[str, object]:
-    """Parses ``--set key=value`` items; values are TOML literals (``0.8``, ``true``,
-    ``"text"``), a bare word being a string."""
-    out: dict[str, object] = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key:
-            raise ConfigError("--set", item, "expected key=value")
-        try:
-            value = tomllib.loads(f"v = {text}")["v"]
-        except tomllib.TOMLDecodeError:
-            value = text
-        out[key.strip()] = value
-    return out
+from ilc_mj.run.runner import run_controller
 
 
 def format_iteration_row(run, k: int) -> str:
@@ -61,8 +46,7 @@ def format_iteration_row(run, k: int) -> str:
     rms_e = run.rms_error[k] * scale
     tol = run.tolerance
     ok = tol is not None and bool(np.all(run.max_error[k] <= tol))
-    mark = "*" if run.converged_at is not None and k + 1 >= run.converged_at else (
-        "<" if ok else "")
+    mark = "*" if run.converged_at is not None and k + 1 >= run.converged_at else ("<" if ok else "")
     cells = " ".join(f"{v:12.4f}" for v in max_e) + " " + " ".join(f"{v:10.4f}" for v in rms_e)
     umax = " ".join(f"{v:8.3f}" for v in run.max_input[k])
     return f"{k + 1:4d} {cells} {umax}  {mark}"
@@ -71,31 +55,43 @@ def format_iteration_row(run, k: int) -> str:
 def format_iteration_table(run) -> str:
     """Returns the per-iteration table: max |e| and RMS e (deg for angles), max |u|."""
     units = ["deg" if a else "" for a in run.angular]
-    head = " ".join(f"{'max|e| ' + o[:5] + ('[' + u + ']' if u else ''):>12}"
-                    for o, u in zip(run.outputs, units, strict=True))
+    head = " ".join(
+        f"{'max|e| ' + o[:5] + ('[' + u + ']' if u else ''):>12}"
+        for o, u in zip(run.outputs, units, strict=True)
+    )
     head += " " + " ".join(f"{'rms ' + o[:6]:>10}" for o in run.outputs)
     head += " " + " ".join(f"{'max|u|':>8}" for _ in run.actuators)
     lines = [f"iter {head}  conv"]
     lines += [format_iteration_row(run, k) for k in range(run.iterations)]
     conv = run.converged_at
     tol = run.tolerance
-    tol_text = "" if tol is None else (
-        f" (tolerance {np.degrees(tol):.3g} deg)" if any(run.angular) else f" (tolerance {tol:.3g})")
+    tol_text = (
+        ""
+        if tol is None
+        else (f" (tolerance {np.degrees(tol):.3g} deg)" if any(run.angular) else f" (tolerance {tol:.3g})")
+    )
     lines.append(f"converged at iteration {conv}{tol_text}" if conv else f"not converged{tol_text}")
     lines.append("* converged and stays so; < within tolerance")
     return "\n".join(lines)
 
 
 def _cmd_list(args) -> int:
-    from ilc_mj.config import load_task, task_names
-
     rows = []
     for name in task_names():
         spec = load_task(name)
-        rows.append((name, spec.plant, f"{spec.horizon_steps} × {spec.control_timestep:g} s "
-                     f"= {spec.duration:g} s", spec.thesis, ", ".join(spec.controllers) or "-"))
-    widths = [max(len(r[i]) for r in rows + [("task", "plant", "horizon", "thesis", "controllers")])
-              for i in range(5)]
+        rows.append(
+            (
+                name,
+                spec.plant,
+                f"{spec.horizon_steps} × {spec.control_timestep:g} s = {spec.duration:g} s",
+                spec.thesis,
+                ", ".join(spec.controllers) or "-",
+            )
+        )
+    widths = [
+        max(len(r[i]) for r in rows + [("task", "plant", "horizon", "thesis", "controllers")])
+        for i in range(5)
+    ]
     header = ("task", "plant", "horizon", "thesis", "controllers")
     for row in [header, *rows]:
         print("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
@@ -103,9 +99,7 @@ def _cmd_list(args) -> int:
 
 
 def _open_loop_run(spec, quiet: bool) -> int:
-    import ilc_mj
-
-    env = ilc_mj.make(spec)
+    env = make(spec)
     names = tuple(env.physics.named.data.ctrl.axes.row.names)
     signals = [spec.open_loop[a] for a in names]
     time_step = env.reset()
@@ -120,55 +114,61 @@ def _open_loop_run(spec, quiet: bool) -> int:
             raise IlcError(f"{spec.name}: simulation diverged at t = {t:.3f} s")
     y = np.asarray(ys)
     final = time_step.observation
-    print(f"{spec.name}: one open-loop trial, {len(ys)} steps of {spec.control_timestep:g} s "
-          f"({spec.duration:g} s)")
+    print(
+        f"{spec.name}: one open-loop trial, {len(ys)} steps of {spec.control_timestep:g} s "
+        f"({spec.duration:g} s)"
+    )
     for c, name in enumerate(spec.outputs):
         scale = 180.0 / np.pi if spec.angular[c] else 1.0
         unit = "deg" if spec.angular[c] else ""
-        print(f"  {name:<14} final {final['output'][c] * scale:10.4f} {unit:3}  "
-              f"min {y[:, c].min() * scale:10.4f}  max {y[:, c].max() * scale:10.4f}  "
-              f"final rate {final['output_rate'][c] * scale:10.4f} {unit}/s")
+        print(
+            f"  {name:<14} final {final['output'][c] * scale:10.4f} {unit:3}  "
+            f"min {y[:, c].min() * scale:10.4f}  max {y[:, c].max() * scale:10.4f}  "
+            f"final rate {final['output_rate'][c] * scale:10.4f} {unit}/s"
+        )
     for a, name in enumerate(names):
-        print(f"  {name:<14} input min {np.min(np.asarray(us)[:, a]):8.3f}  max "
-              f"{np.max(np.asarray(us)[:, a]):8.3f}")
+        print(
+            f"  {name:<14} input min {np.min(np.asarray(us)[:, a]):8.3f}  max "
+            f"{np.max(np.asarray(us)[:, a]):8.3f}"
+        )
     return 0
 
 
 def _cmd_run(args) -> int:
-    from ilc_mj.config import controller_overrides, load_task
-
     sets = parse_set(args.set or [])
     if args.controller is None:
         if args.rrd or args.spawn or args.connect is not None:
-            raise IlcError("--rrd / --spawn / --connect record a controller's trials; "
-                           "give --controller")
+            raise IlcError("--rrd / --spawn / --connect record a controller's trials; give --controller")
         spec = load_task(args.task, **sets)
         return _open_loop_run(spec, args.quiet)
     spec = load_task(args.task, **controller_overrides(args.controller, sets))
     if args.controller not in spec.controllers:
-        import difflib
-
         close = difflib.get_close_matches(args.controller, spec.controllers, n=3)
-        raise ConfigError(spec.source, "controllers",
-                          f"no controller {args.controller!r} (configured: "
-                          f"{', '.join(spec.controllers) or 'none'}"
-                          + (f"; closest: {', '.join(close)}" if close else "") + ")")
-    from ilc_mj.runner import run_controller
-
+        raise ConfigError(
+            spec.source,
+            "controllers",
+            f"no controller {args.controller!r} (configured: "
+            f"{', '.join(spec.controllers) or 'none'}"
+            + (f"; closest: {', '.join(close)}" if close else "")
+            + ")",
+        )
     iterations = args.iterations or spec.controllers[args.controller].iterations
-    bar = Progress(iterations, f"{spec.name} {args.controller}", args.quiet)
+    bar = progress_bar(iterations, f"{spec.name} {args.controller}", args.quiet)
     live = _live_recording(args, spec)  # None unless --rrd / --spawn / --connect
 
     def on_trial(r) -> None:
-        bar.update(note=f"max|e| {_last_max(r)}")
+        bar.set_postfix_str(f"max|e| {_last_max(r)}", refresh=False)
+        bar.update()
         if live is not None:
             live.on_trial(r)
 
     run = None
     try:
-        run = run_controller(spec, args.controller, iterations, on_trial=on_trial,
-                             env=None if live is None else live.env)
+        run = run_controller(
+            spec, args.controller, iterations, on_trial=on_trial, env=None if live is None else live.env
+        )
     finally:
+        bar.close()
         if live is not None:
             rrd = live.close(run, keep=run is not None)
             if rrd is not None and not args.quiet:
@@ -189,37 +189,255 @@ def _live_recording(args, spec):
     """Returns an ``rrlog.LiveRun`` for ``--rrd FILE`` / ``--spawn`` / ``--connect``."""
     if not (args.rrd or args.spawn or args.connect is not None):
         return None
-    from ilc_mj.rrlog import LiveRun
+    return LiveRun(
+        spec,
+        args.controller,
+        path=args.rrd,
+        spawn=args.spawn,
+        connect=None if args.connect is None else (args.connect or ""),
+    )
 
-    return LiveRun(spec, args.controller, path=args.rrd, spawn=args.spawn,
-                   connect=None if args.connect is None else (args.connect or ""))
+
+def _split(items: Sequence[str] | None) -> list[str] | None:
+    """``["a,b", "c"]`` -> ``["a", "b", "c"]``; None when nothing was given."""
+    if not items:
+        return None
+    return [p.strip() for item in items for p in item.split(",") if p.strip()]
+
+
+def progress_bar(total: int, label: str, quiet: bool) -> tqdm:
+    """Returns a tqdm bar over ``total`` trials on stderr (with its ETA); disabled when quiet
+    or when stderr is not a terminal."""
+    return tqdm(
+        total=total,
+        desc=label,
+        unit="trial",
+        file=sys.stderr,
+        dynamic_ncols=True,
+        disable=quiet or not sys.stderr.isatty(),
+    )
+
+
+class _Reporter:
+    """Progress: a bar over every trial of every job on a terminal (its note names the last
+    finished job), one line per finished job otherwise; nothing when quiet."""
+
+    def __init__(self, label: str, quiet: bool):
+        self.label, self.quiet = label, quiet
+        self.bar: tqdm | None = None
+        self.trials: dict[str, int] = {}
+
+    def start(self, pending: list[Job], workers: int, directory: Path) -> None:
+        trials = sum(j.iterations for j in pending)
+        if not self.quiet:
+            print(
+                f"{self.label}: {len(pending)} jobs, {trials} trials on {workers} "
+                f"worker{'s' if workers != 1 else ''} -> {directory}",
+                flush=True,
+            )
+        self.bar = progress_bar(trials, f"{self.label} trials", self.quiet)
+
+    def trial(self, stem: str, finished: int) -> None:
+        step = finished - self.trials.get(stem, 0)
+        self.trials[stem] = finished
+        if self.bar is not None and step > 0:
+            self.bar.update(step)
+
+    def done(self, entry: dict[str, Any], done: int, total: int) -> None:
+        conv = entry.get("converged_at")
+        note = (
+            f"{entry['task']} · {entry['controller']}: {entry['status']}"
+            + (f", converged at {conv}" if conv else "")
+            + f" ({entry.get('wall_time_s') or 0:.1f} s)"
+        )
+        if self.bar is not None and not self.bar.disable:
+            self.bar.set_postfix_str(f"jobs {done}/{total} · {note}")
+            if done == total:
+                self.bar.close()
+        elif not self.quiet:
+            print(f"  [{done}/{total}] {note}", flush=True)
+
+
+def _finish(
+    directory: Path, outcome: Outcome, quiet: bool, recording: bool = True, sink: dict[str, Any] | None = None
+) -> None:
+    if not quiet:
+        print("writing report and recording ...", flush=True)
+    t0 = time.perf_counter()
+    rrd = write_recording(directory, outcome.summary, **(sink or {})) if recording else None
+    path = report.build(directory)
+    if not quiet:
+        print(
+            f"report {path}" + (f"\nrecording {rrd}" if rrd else "") + f" ({time.perf_counter() - t0:.1f} s)"
+        )
+
+
+def _report_interrupt(outcome: Outcome) -> None:
+    jobs = outcome.summary["jobs"]
+    n = sum(j["status"] in FINISHED for j in jobs)
+    name = signal.Signals(outcome.interrupted_by).name if outcome.interrupted_by else "?"
+    print(
+        f"ilc-mj: stopped by {name}: {n} of {len(jobs)} jobs finished, the rest marked "
+        f"incomplete in {outcome.directory / SUMMARY}; finish with "
+        f"`ilc-mj bench --resume {outcome.directory}`",
+        file=sys.stderr,
+    )
 
 
 def _cmd_bench(args) -> int:
-    from ilc_mj.bench import cmd_bench
+    """``ilc-mj bench``: every (task, controller) pair (see :mod:`ilc_mj.bench`)."""
+    if args.resume:
+        clash = [f for f in ("quick", "tasks", "controllers", "iterations", "set", "out") if getattr(args, f)]
+        if clash:
+            raise IlcError(f"--resume takes its jobs from the results directory; drop --{clash[0]}")
+        directory = Path(args.resume)
+        summary = read_summary(directory)
+        jobs = [Job.from_dict(e) for e in summary["jobs"]]
+        options = summary.get("options", {})
+    else:
+        if args.quick and (args.tasks or args.controllers):
+            raise IlcError("--quick picks its own tasks; drop --tasks/--controllers")
+        sets = parse_set(args.set or [])
+        if args.quick:
+            jobs = quick_plan()
+            if args.iterations or sets:
+                jobs = [
+                    j2
+                    for j in jobs
+                    for j2 in plan([j.task], [j.controller], args.iterations or j.iterations, sets)
+                ]
+        else:
+            jobs = plan(_split(args.tasks), _split(args.controllers), args.iterations, sets)
+        directory = Path(args.out) if args.out else new_run_id(Path("results"))
+        if (directory / SUMMARY).is_file():
+            raise IlcError(
+                f"{directory} already holds results; finish them with "
+                f"--resume {directory} or choose another --out"
+            )
+        options = {
+            "quick": bool(args.quick),
+            "tasks": _split(args.tasks),
+            "controllers": _split(args.controllers),
+            "iterations": args.iterations,
+            "set": list(args.set or []),
+        }
+    if not jobs:
+        raise IlcError("no jobs: no task in the catalogue configures a controller")
+    reporter = _Reporter("bench", args.quiet)
+    outcome = execute(
+        jobs,
+        directory,
+        workers=args.jobs,
+        kind="bench",
+        options=options,
+        resume=bool(args.resume),
+        on_start=reporter.start,
+        on_done=reporter.done,
+        on_trial=reporter.trial,
+    )
+    if outcome.interrupted_by is not None:
+        _report_interrupt(outcome)
+        return outcome.exit_code
+    _finish(directory, outcome, args.quiet)
+    if args.quiet:
+        print(directory)
+    else:
+        _print_status(outcome)
+    return outcome.exit_code
 
-    return cmd_bench(args)
+
+def _print_status(outcome: Outcome) -> None:
+    counts = outcome.summary.get("counts", {})
+    print(
+        f"{len(outcome.summary['jobs'])} jobs: "
+        + ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+        + f" in {outcome.summary.get('wall_time_s', 0):.1f} s"
+    )
+    for j in outcome.summary["jobs"]:
+        if j["status"] not in ("complete",):
+            print(f"  {j['task']} · {j['controller']}: {j['status']}: {j.get('message', '')}")
 
 
 def _cmd_compare(args) -> int:
-    from ilc_mj.bench import cmd_compare
-
-    return cmd_compare(args)
+    """``ilc-mj compare TASK --controllers a,b``: one table, one figure, one recording."""
+    sets = parse_set(args.set or [])
+    jobs = plan([args.task], _split(args.controllers), args.iterations, sets, require_all=True)
+    if not jobs:
+        raise IlcError(f"{args.task}: the task configures no controller")
+    if args.out:
+        directory = Path(args.out)
+        if (directory / SUMMARY).is_file():
+            raise IlcError(f"{directory} already holds results; choose another --out")
+    else:
+        directory = new_run_id(Path("results"))
+        directory = directory.with_name(f"compare-{args.task.replace('/', '_')}-{directory.name}")
+    reporter = _Reporter("compare", args.quiet)
+    options = {
+        "task": args.task,
+        "controllers": [j.controller for j in jobs],
+        "iterations": args.iterations,
+        "set": list(args.set or []),
+    }
+    outcome = execute(
+        jobs,
+        directory,
+        workers=args.jobs,
+        kind="compare",
+        options=options,
+        figures=False,
+        on_start=reporter.start,
+        on_done=reporter.done,
+        on_trial=reporter.trial,
+    )
+    if outcome.interrupted_by is not None:
+        _report_interrupt(outcome)
+        return outcome.exit_code
+    sink: dict[str, Any] = {}
+    if args.rrd:
+        sink = {"path": Path(args.rrd)}
+    elif args.spawn:
+        sink = {"spawn": True}
+    elif args.connect is not None:
+        sink = {"connect": args.connect}
+    rrd = write_recording(directory, outcome.summary, **sink)
+    path = report.build(directory)
+    entries = outcome.summary["jobs"]
+    loaded = {e["stem"]: run for e, run, _ in finished_runs(directory, outcome.summary)}
+    header, rows = report.table_rows([(e, loaded.get(e["stem"])) for e in entries])
+    if args.quiet:
+        print(directory)
+    else:
+        print("\n".join(report.md_table(header, rows)))
+        print(
+            f"report {path}\nfigure {directory / FIGURES / 'comparison.png'}"
+            + (f"\nrecording {rrd}" if rrd else "")
+        )
+    return outcome.exit_code
 
 
 def _cmd_report(args) -> int:
-    from ilc_mj.bench import cmd_report
-
-    return cmd_report(args)
+    """``ilc-mj report RESULTS_DIR``: rebuild report.md and every figure from saved files."""
+    directory = Path(args.results)
+    summary = read_summary(directory)
+    rrd = None
+    if args.recording or not (directory / RECORDING).is_file():
+        rrd = write_recording(directory, summary)
+    path = report.build(directory, run_figures=True)
+    print(path if args.quiet else f"report {path}" + (f"\nrecording {rrd}" if rrd else ""))
+    return 0
 
 
 def _add_sink(parser: argparse.ArgumentParser, what: str) -> None:
     sink = parser.add_mutually_exclusive_group()
     sink.add_argument("--rrd", metavar="FILE", help=f"write {what} to this .rrd file")
     sink.add_argument("--spawn", action="store_true", help=f"stream {what} to a new viewer")
-    sink.add_argument("--connect", nargs="?", const="", metavar="ADDR",
-                      help=f"stream {what} to a running viewer (default "
-                      "rerun+http://127.0.0.1:9876/proxy)")
+    sink.add_argument(
+        "--connect",
+        nargs="?",
+        const="",
+        metavar="ADDR",
+        help=f"stream {what} to a running viewer (default rerun+http://127.0.0.1:9876/proxy)",
+    )
 
 
 def _last_max(run) -> str:
@@ -238,45 +456,66 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("task", help="catalogue name (srv02_rigid/sine) or a .toml path")
     p_run.add_argument("--controller", "-c", help="a controller configured in the task file")
     p_run.add_argument("--iterations", "-k", type=int, help="number of trials (default: task's)")
-    p_run.add_argument("--set", action="append", metavar="KEY=VALUE",
-                       help="override a gain (gamma=0.5) or a task key (deadzone.b_r=0.3)")
+    p_run.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a gain (gamma=0.5) or a task key (deadzone.b_r=0.3)",
+    )
     p_run.add_argument("--out", help="directory for the saved run (default results/runs)")
     p_run.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     _add_sink(p_run, "a rerun recording of the run, trial by trial")
     p_run.set_defaults(func=_cmd_run)
 
-    p_bench = sub.add_parser("bench", help="the benchmark: every task and controller, "
-                             "headless, in parallel; results, recording and report")
-    p_bench.add_argument("--quick", action="store_true",
-                         help="a first look: 3 iterations of a few tasks (< 30 s)")
-    p_bench.add_argument("--out", metavar="DIR", help="results directory "
-                         "(default results/<YYYYmmdd-HHMMSS>)")
-    p_bench.add_argument("--resume", metavar="DIR",
-                         help="finish the jobs of an interrupted bench in DIR")
-    p_bench.add_argument("--tasks", action="append", metavar="A,B",
-                         help="only these tasks (names or patterns: qdrone/*)")
-    p_bench.add_argument("--controllers", action="append", metavar="A,B",
-                         help="only these controllers (names or patterns)")
-    p_bench.add_argument("--iterations", "-k", type=int,
-                         help="trials per run (default: each controller's)")
-    p_bench.add_argument("--set", action="append", metavar="KEY=VALUE",
-                         help="override a task key (horizon_steps=200) or a gain, every task")
-    p_bench.add_argument("--jobs", "-j", type=int, metavar="N",
-                         help="worker processes (default: the number of cores)")
-    p_bench.add_argument("--quiet", "-q", action="store_true",
-                         help="no progress; print only the results directory")
+    p_bench = sub.add_parser(
+        "bench",
+        help="the benchmark: every task and controller, headless, in parallel; results, recording and report",
+    )
+    p_bench.add_argument(
+        "--quick", action="store_true", help="a first look: 3 iterations of a few tasks (< 30 s)"
+    )
+    p_bench.add_argument("--out", metavar="DIR", help="results directory (default results/<YYYYmmdd-HHMMSS>)")
+    p_bench.add_argument("--resume", metavar="DIR", help="finish the jobs of an interrupted bench in DIR")
+    p_bench.add_argument(
+        "--tasks", action="append", metavar="A,B", help="only these tasks (names or patterns: qdrone/*)"
+    )
+    p_bench.add_argument(
+        "--controllers", action="append", metavar="A,B", help="only these controllers (names or patterns)"
+    )
+    p_bench.add_argument("--iterations", "-k", type=int, help="trials per run (default: each controller's)")
+    p_bench.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a task key (horizon_steps=200) or a gain, every task",
+    )
+    p_bench.add_argument(
+        "--jobs", "-j", type=int, metavar="N", help="worker processes (default: the number of cores)"
+    )
+    p_bench.add_argument(
+        "--quiet", "-q", action="store_true", help="no progress; print only the results directory"
+    )
     p_bench.set_defaults(func=_cmd_bench)
 
-    p_cmp = sub.add_parser("compare", help="controllers of one task: one table, one figure, "
-                           "one recording")
+    p_cmp = sub.add_parser("compare", help="controllers of one task: one table, one figure, one recording")
     p_cmp.add_argument("task", help="catalogue name (srv02_rigid/sine)")
-    p_cmp.add_argument("--controllers", "-c", action="append", metavar="A,B",
-                       help="controllers to compare (default: all of the task's)")
+    p_cmp.add_argument(
+        "--controllers",
+        "-c",
+        action="append",
+        metavar="A,B",
+        help="controllers to compare (default: all of the task's)",
+    )
     p_cmp.add_argument("--iterations", "-k", type=int, help="trials per run")
-    p_cmp.add_argument("--set", action="append", metavar="KEY=VALUE",
-                       help="override a task key or a gain of every compared controller")
-    p_cmp.add_argument("--out", metavar="DIR",
-                       help="results directory (default results/compare-<task>-<time>)")
+    p_cmp.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a task key or a gain of every compared controller",
+    )
+    p_cmp.add_argument(
+        "--out", metavar="DIR", help="results directory (default results/compare-<task>-<time>)"
+    )
     p_cmp.add_argument("--jobs", "-j", type=int, metavar="N", help="worker processes")
     p_cmp.add_argument("--quiet", "-q", action="store_true", help="no progress")
     _add_sink(p_cmp, "the recording")
@@ -284,8 +523,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p_rep = sub.add_parser("report", help="rebuild report.md and figures from saved results")
     p_rep.add_argument("results", metavar="RESULTS_DIR", help="a bench or compare directory")
-    p_rep.add_argument("--recording", action="store_true",
-                       help="also rebuild recording.rrd")
+    p_rep.add_argument("--recording", action="store_true", help="also rebuild recording.rrd")
     p_rep.add_argument("--quiet", "-q", action="store_true", help="print only the path")
     p_rep.set_defaults(func=_cmd_report)
     return parser

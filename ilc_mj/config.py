@@ -33,46 +33,27 @@ from __future__ import annotations
 
 import copy
 import difflib
-import importlib
 import math
 import tomllib
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from ilc_mj import references
+from ilc_mj.control.registry import LAWS
+from ilc_mj.env import references
+from ilc_mj.env.spec import (
+    ControllerSpec,
+    DeadZoneSpec,
+    DisturbanceSpec,
+    Expectation,
+    SensingSpec,
+    TaskSpec,
+)
 from ilc_mj.errors import ConfigError, UnknownTaskError
+from ilc_mj.plants import plant_module, plant_names
 from ilc_mj.resources import tasks_dir
-from ilc_mj.schema import bounds, check_keys, from_table
-
-PLANTS = ("srv02_rigid", "srv02_flex", "qdrone", "gimbal")
-
-
-def plant_module(plant: str):
-    """Returns the environment module of a plant (``ilc_mj.<plant>``)."""
-    return importlib.import_module(f"ilc_mj.{plant}")
-
-
-@dataclass(frozen=True)
-class DeadZoneSpec:
-    """SPEC §3 dead-zone DZ(v) on the named actuators (b_l ≤ 0 ≤ b_r, slopes > 0)."""
-
-    actuators: tuple[str, ...]
-    b_r: float = field(default=0.28, metadata=bounds(lo=0.0, doc="right breakpoint (V)"))
-    b_l: float = field(default=-0.10, metadata=bounds(hi=0.0, doc="left breakpoint (V)"))
-    m_r: float = field(default=1.0, metadata=bounds(lo=0.0, lo_open=True, doc="right slope"))
-    m_l: float = field(default=0.85, metadata=bounds(lo=0.0, lo_open=True, doc="left slope"))
-    enabled: bool = True
-
-
-@dataclass(frozen=True)
-class SensingSpec:
-    """Measurement effects applied to the observed output."""
-
-    encoder_counts: int | None = field(default=None, metadata=bounds(lo=2))
-
+from ilc_mj.schema import check_keys, from_table
 
 _DISTURBANCE_KEYS = {
     "input": {"actuator", "signal"},
@@ -82,88 +63,36 @@ _DISTURBANCE_KEYS = {
 }
 
 
-@dataclass(frozen=True)
-class DisturbanceSpec:
-    """One repetitive disturbance, identical in every trial.
-
-    * ``input``: ``signal`` (a trajectory, actuator units) added to ``actuator``'s command
-      after the policy (and after the dead-zone inverse, before the dead-zone).
-    * ``force``: world-frame force (N) on ``body``, one trajectory per axis ``x``/``y``/``z``.
-    * ``payload``: ``mass`` (kg) added at ``body``'s centre of mass, unknown to controllers.
-    * ``actuator_gain``: ``actuator``'s output scaled by ``scale`` (a weaker rotor).
-    """
-
-    type: str
-    target: str
-    signals: Mapping[str, references.Trajectory] = field(default_factory=dict)
-    value: float = 0.0
-    note: str = ""
-
-
-@dataclass(frozen=True)
-class Expectation:
-    """What a controller must reach on this task (pinned by the regression tests)."""
-
-    converged_within: int = field(metadata=bounds(lo=1))
-    tolerance: float = field(metadata=bounds(lo=0.0, lo_open=True))
-    monotone_iterations: int = field(default=0, metadata=bounds(lo=0))
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """A controller configured for a task: its law, validated gains and run length."""
-
-    name: str
-    law: str
-    gains: Any  # the law's frozen gains dataclass
-    iterations: int
-    tolerance: float
-    expect: Expectation | None
-    table: str = ""
-    thesis: Mapping[str, Any] = field(default_factory=dict)
-    baseline: bool = False
-
-
-@dataclass(frozen=True)
-class TaskSpec:
-    """A validated benchmark case. Times in s, angles in rad, lengths in m."""
-
-    name: str
-    source: str
-    plant: str
-    title: str
-    thesis: str
-    description: str
-    control_timestep: float
-    horizon_steps: int
-    tolerance: float
-    model: Any  # the plant's ModelOptions
-    sensing: SensingSpec
-    reference: Mapping[str, references.Trajectory]
-    open_loop: Mapping[str, references.Trajectory]
-    deadzone: DeadZoneSpec | None
-    disturbances: tuple[DisturbanceSpec, ...]
-    controllers: Mapping[str, ControllerSpec]
-    outputs: tuple[str, ...]
-    angular: tuple[bool, ...]
-
-    @property
-    def duration(self) -> float:
-        """Returns the trial length T = N·Δ (s)."""
-        return self.horizon_steps * self.control_timestep
-
-
 _TOP_KEYS = {
-    "plant", "title", "thesis", "description", "control_timestep", "horizon_steps",
-    "tolerance", "tolerance_deg", "model", "sensing", "reference", "open_loop", "deadzone",
-    "disturbances", "controllers",
+    "plant",
+    "title",
+    "thesis",
+    "description",
+    "control_timestep",
+    "horizon_steps",
+    "tolerance",
+    "tolerance_deg",
+    "model",
+    "sensing",
+    "reference",
+    "open_loop",
+    "deadzone",
+    "disturbances",
+    "controllers",
 }
-_CONTROLLER_KEYS = {"law", "iterations", "expect", "tolerance", "tolerance_deg", "table",
-                    "thesis", "baseline"}
+_CONTROLLER_KEYS = {
+    "law",
+    "iterations",
+    "expect",
+    "tolerance",
+    "tolerance_deg",
+    "table",
+    "thesis",
+    "baseline",
+}
 
 
-def _tolerance(table: Mapping, where: str, prefix: str, angular: bool,
-               default: float | None) -> float:
+def _tolerance(table: Mapping, where: str, prefix: str, angular: bool, default: float | None) -> float:
     if "tolerance" in table and "tolerance_deg" in table:
         raise ConfigError(where, f"{prefix}tolerance", "give 'tolerance' or 'tolerance_deg', not both")
     if "tolerance_deg" in table:
@@ -186,8 +115,11 @@ def _disturbance(table: Any, where: str, prefix: str) -> DisturbanceSpec | None:
         raise ConfigError(where, prefix, f"must be a table, got {table!r}")
     kind = table.get("type")
     if kind not in _DISTURBANCE_KEYS:
-        raise ConfigError(where, f"{prefix}.type",
-                          f"unknown disturbance type {kind!r} (known: {', '.join(_DISTURBANCE_KEYS)})")
+        raise ConfigError(
+            where,
+            f"{prefix}.type",
+            f"unknown disturbance type {kind!r} (known: {', '.join(_DISTURBANCE_KEYS)})",
+        )
     allowed = _DISTURBANCE_KEYS[kind] | {"type", "enabled", "note"}
     check_keys(table, allowed, where, prefix)
     enabled = table.get("enabled", True)
@@ -220,13 +152,12 @@ def _disturbance(table: Any, where: str, prefix: str) -> DisturbanceSpec | None:
         value = float(raw)
     if not enabled:
         return None
-    return DisturbanceSpec(type=kind, target=target, signals=MappingProxyType(signals),
-                           value=value, note=note)
+    return DisturbanceSpec(
+        type=kind, target=target, signals=MappingProxyType(signals), value=value, note=note
+    )
 
 
 def _controllers(table: Any, where: str, angular: bool, task_tolerance: float) -> dict:
-    from ilc_mj.controllers import LAWS  # controllers import config types
-
     if not isinstance(table, Mapping):
         raise ConfigError(where, "controllers", f"must be a table, got {table!r}")
     out = {}
@@ -237,8 +168,13 @@ def _controllers(table: Any, where: str, angular: bool, task_tolerance: float) -
         law = raw.get("law")
         if law not in LAWS:
             close = difflib.get_close_matches(str(law), LAWS, n=3)
-            raise ConfigError(where, f"{prefix}.law", f"unknown law {law!r} (known: {', '.join(LAWS)}"
-                              + (f"; closest: {', '.join(close)}" if close else "") + ")")
+            raise ConfigError(
+                where,
+                f"{prefix}.law",
+                f"unknown law {law!r} (known: {', '.join(LAWS)}"
+                + (f"; closest: {', '.join(close)}" if close else "")
+                + ")",
+            )
         gains_cls = LAWS[law].gains
         gains_table = {k: v for k, v in raw.items() if k not in _CONTROLLER_KEYS}
         gains = from_table(gains_cls, gains_table, where, prefix)
@@ -261,15 +197,25 @@ def _controllers(table: Any, where: str, angular: bool, task_tolerance: float) -
             raise ConfigError(where, f"{prefix}.table", f"must be a string, got {table_name!r}")
         thesis = raw.get("thesis", {})
         if not isinstance(thesis, Mapping) or not all(
-                isinstance(v, str | int | float) and not isinstance(v, bool) for v in thesis.values()):
-            raise ConfigError(where, f"{prefix}.thesis",
-                              f"must be a table of numbers and strings, got {thesis!r}")
+            isinstance(v, str | int | float) and not isinstance(v, bool) for v in thesis.values()
+        ):
+            raise ConfigError(
+                where, f"{prefix}.thesis", f"must be a table of numbers and strings, got {thesis!r}"
+            )
         baseline = raw.get("baseline", False)
         if not isinstance(baseline, bool):
             raise ConfigError(where, f"{prefix}.baseline", f"must be true or false, got {baseline!r}")
-        out[name] = ControllerSpec(name=name, law=law, gains=gains, iterations=iterations,
-                                   tolerance=tolerance, expect=expect, table=table_name,
-                                   thesis=MappingProxyType(dict(thesis)), baseline=baseline)
+        out[name] = ControllerSpec(
+            name=name,
+            law=law,
+            gains=gains,
+            iterations=iterations,
+            tolerance=tolerance,
+            expect=expect,
+            table=table_name,
+            thesis=MappingProxyType(dict(thesis)),
+            baseline=baseline,
+        )
     return out
 
 
@@ -313,12 +259,28 @@ def controller_overrides(controller: str, sets: Mapping[str, Any]) -> dict[str, 
     return out
 
 
+def parse_set(items: Sequence[str]) -> dict[str, object]:
+    """Parses ``--set key=value`` items; values are TOML literals (``0.8``, ``true``,
+    ``"text"``), a bare word being a string."""
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ConfigError("--set", item, "expected key=value")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text
+        out[key.strip()] = value
+    return out
+
+
 def parse_task(raw: Mapping[str, Any], name: str, where: str) -> TaskSpec:
     """Validates a task table (already read from TOML) and returns its TaskSpec."""
     check_keys(raw, _TOP_KEYS, where)
     plant = raw.get("plant")
-    if plant not in PLANTS:
-        raise ConfigError(where, "plant", f"unknown plant {plant!r} (known: {', '.join(PLANTS)})")
+    if plant not in plant_names():
+        raise ConfigError(where, "plant", f"unknown plant {plant!r} (known: {', '.join(plant_names())})")
     module = plant_module(plant)
     outputs: tuple[str, ...] = module.OUTPUTS
     angular = tuple(ch in module.ANGULAR_OUTPUTS for ch in outputs)
@@ -343,23 +305,26 @@ def parse_task(raw: Mapping[str, Any], name: str, where: str) -> TaskSpec:
     if not isinstance(ref_table, Mapping):
         raise ConfigError(where, "reference", f"must be a table, got {ref_table!r}")
     check_keys(ref_table, set(outputs), where, "reference")
-    reference = {ch: references.build(ref_table.get(ch, 0.0), f"{where}: reference.{ch}")
-                 for ch in outputs}
+    reference = {ch: references.build(ref_table.get(ch, 0.0), f"{where}: reference.{ch}") for ch in outputs}
 
     open_table = raw.get("open_loop", {})
     if not isinstance(open_table, Mapping):
         raise ConfigError(where, "open_loop", f"must be a table, got {open_table!r}")
     check_keys(open_table, set(module.ACTUATORS), where, "open_loop")
-    open_loop = {a: references.build(open_table.get(a, 0.0), f"{where}: open_loop.{a}")
-                 for a in module.ACTUATORS}
+    open_loop = {
+        a: references.build(open_table.get(a, 0.0), f"{where}: open_loop.{a}") for a in module.ACTUATORS
+    }
 
     deadzone = None
     if "deadzone" in raw:
         deadzone = from_table(DeadZoneSpec, raw["deadzone"], where, "deadzone")
         for act in deadzone.actuators:
             if act not in module.ACTUATORS:
-                raise ConfigError(where, "deadzone.actuators",
-                                  f"unknown actuator {act!r} (known: {', '.join(module.ACTUATORS)})")
+                raise ConfigError(
+                    where,
+                    "deadzone.actuators",
+                    f"unknown actuator {act!r} (known: {', '.join(module.ACTUATORS)})",
+                )
         if not deadzone.enabled:
             deadzone = None
 
@@ -374,8 +339,11 @@ def parse_task(raw: Mapping[str, Any], name: str, where: str) -> TaskSpec:
         known = module.ACTUATORS if spec.type in ("input", "actuator_gain") else module.BODIES
         if spec.target not in known:
             key = "actuator" if spec.type in ("input", "actuator_gain") else "body"
-            raise ConfigError(where, f"disturbances[{k}].{key}",
-                              f"unknown {key} {spec.target!r} (known: {', '.join(known)})")
+            raise ConfigError(
+                where,
+                f"disturbances[{k}].{key}",
+                f"unknown {key} {spec.target!r} (known: {', '.join(known)})",
+            )
         disturbances.append(spec)
 
     any_angular = any(angular)
@@ -383,12 +351,24 @@ def parse_task(raw: Mapping[str, Any], name: str, where: str) -> TaskSpec:
     controllers = _controllers(raw.get("controllers", {}), where, any_angular, tolerance)
 
     return TaskSpec(
-        name=name, source=where, plant=plant, title=text("title", name), thesis=text("thesis"),
-        description=text("description"), control_timestep=float(dt), horizon_steps=steps,
-        tolerance=tolerance, model=model, sensing=sensing,
-        reference=MappingProxyType(reference), open_loop=MappingProxyType(open_loop),
-        deadzone=deadzone, disturbances=tuple(disturbances),
-        controllers=MappingProxyType(controllers), outputs=outputs, angular=angular,
+        name=name,
+        source=where,
+        plant=plant,
+        title=text("title", name),
+        thesis=text("thesis"),
+        description=text("description"),
+        control_timestep=float(dt),
+        horizon_steps=steps,
+        tolerance=tolerance,
+        model=model,
+        sensing=sensing,
+        reference=MappingProxyType(reference),
+        open_loop=MappingProxyType(open_loop),
+        deadzone=deadzone,
+        disturbances=tuple(disturbances),
+        controllers=MappingProxyType(controllers),
+        outputs=outputs,
+        angular=angular,
     )
 
 
@@ -426,8 +406,11 @@ def load_task(name_or_path: str | Path, **overrides: Any) -> TaskSpec:
     text = str(name_or_path)
     if text.endswith(".toml"):
         path = Path(text)
-        name = path.with_suffix("").name if path.parent.name not in PLANTS else \
-            f"{path.parent.name}/{path.stem}"
+        name = (
+            path.with_suffix("").name
+            if path.parent.name not in plant_names()
+            else f"{path.parent.name}/{path.stem}"
+        )
     else:
         path = task_path(text)
         name = text

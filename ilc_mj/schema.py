@@ -20,8 +20,14 @@ from ilc_mj.errors import ConfigError
 T = TypeVar("T")
 
 
-def bounds(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-           hi_open: bool = False, doc: str = "") -> dict[str, Any]:
+def bounds(
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    doc: str = "",
+) -> dict[str, Any]:
     """Field metadata: the allowed range [lo, hi] (open ends if asked) and a doc line."""
     return {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "doc": doc}
 
@@ -93,8 +99,11 @@ def from_table(cls: type[T], table: Any, where: str, prefix: str = "") -> T:
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     for key in table:
         if key not in fields:
-            raise ConfigError(where, f"{prefix}.{key}" if prefix else key,
-                              f"unknown key (allowed: {', '.join(sorted(fields))})")
+            raise ConfigError(
+                where,
+                f"{prefix}.{key}" if prefix else key,
+                f"unknown key (allowed: {', '.join(sorted(fields))})",
+            )
     kwargs = {}
     for name, f in fields.items():
         dotted = f"{prefix}.{name}" if prefix else name
@@ -116,5 +125,8 @@ def check_keys(table: Mapping, allowed: set[str] | Mapping, where: str, prefix: 
     """Rejects any key of ``table`` that is not in ``allowed``."""
     for key in table:
         if key not in allowed:
-            raise ConfigError(where, f"{prefix}.{key}" if prefix else key,
-                              f"unknown key (allowed: {', '.join(sorted(allowed))})")
+            raise ConfigError(
+                where,
+                f"{prefix}.{key}" if prefix else key,
+                f"unknown key (allowed: {', '.join(sorted(allowed))})",
+            )

@@ -1,7 +1,7 @@
 """Assertions for pinning controllers in regression tests — ours and a user's.
 
-    from ilc_mj.testing import assert_converges
-    assert_converges("srv02_rigid/sine", "pd", within=10)
+from ilc_mj.testing import assert_converges
+assert_converges("srv02_rigid/sine", "pd", within=10)
 """
 
 from __future__ import annotations
@@ -9,17 +9,22 @@ from __future__ import annotations
 import numpy as np
 
 from ilc_mj.config import TaskSpec, load_task
-from ilc_mj.results import Run
-from ilc_mj.runner import run_controller
+from ilc_mj.run.results import Run
+from ilc_mj.run.runner import run_controller
 
 
 def _spec(task: str | TaskSpec, **overrides) -> TaskSpec:
     return task if isinstance(task, TaskSpec) else load_task(task, **overrides)
 
 
-def assert_converges(task: str | TaskSpec, controller: str, within: int | None = None,
-                     tolerance: float | None = None, iterations: int | None = None,
-                     **overrides) -> Run:
+def assert_converges(
+    task: str | TaskSpec,
+    controller: str,
+    within: int | None = None,
+    tolerance: float | None = None,
+    iterations: int | None = None,
+    **overrides,
+) -> Run:
     """Runs ``controller`` on ``task`` and fails unless it converges by iteration ``within``.
 
     ``within`` and ``tolerance`` (task output units) default to the controller's
@@ -45,7 +50,8 @@ def assert_converges(task: str | TaskSpec, controller: str, within: int | None =
     trace = ", ".join(" ".join(f"{v:.3g}" for v in row) for row in run.max_error * scale)
     assert reached is not None and reached <= within, (
         f"{label}: converged at iteration {reached} (bound {within}, tolerance "
-        f"{_fmt_tol(tolerance, run)}, {iterations} trials); max|e| per trial: {trace}")
+        f"{_fmt_tol(tolerance, run)}, {iterations} trials); max|e| per trial: {trace}"
+    )
     return run
 
 
@@ -56,7 +62,8 @@ def assert_monotone(run: Run, iterations: int) -> None:
     worse = np.flatnonzero(np.any(np.diff(max_e, axis=0) >= 0, axis=1))
     assert worse.size == 0, (
         f"{run.task} · {run.controller}: max|e| did not decrease from trial {worse[0] + 1} to "
-        f"{worse[0] + 2}: {max_e[worse[0]].tolist()} -> {max_e[worse[0] + 1].tolist()}")
+        f"{worse[0] + 2}: {max_e[worse[0]].tolist()} -> {max_e[worse[0] + 1].tolist()}"
+    )
 
 
 def _fmt_tol(tolerance: float, run: Run) -> str:

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from ilc_mj import bench
+from ilc_mj.bench.execute import execute
+from ilc_mj.bench.plan import QUICK_ITERATIONS, Job, plan, quick_plan
 from ilc_mj.cli import main
 from ilc_mj.config import load_task, task_names
 
@@ -23,34 +24,50 @@ def _summary(directory: Path) -> dict:
 
 
 def test_plan_holds_every_task_and_controller_of_the_catalogue():
-    jobs = bench.plan()
+    jobs = plan()
     expected = {(n, c) for n in task_names() for c in load_task(n).controllers}
     assert {(j.task, j.controller) for j in jobs} == expected
     for job in jobs:
         ctrl = load_task(job.task).controllers[job.controller]
-        assert (job.table, job.baseline, job.thesis) == (ctrl.table, ctrl.baseline,
-                                                         dict(ctrl.thesis)), job.stem
+        assert (job.table, job.baseline, job.thesis) == (ctrl.table, ctrl.baseline, dict(ctrl.thesis)), (
+            job.stem
+        )
 
 
 def test_plan_applies_iterations_and_sets_and_filters():
-    jobs = bench.plan(["srv02_rigid/sine"], ["pd", "adaptive*"], 2, {"horizon_steps": 200})
+    jobs = plan(["srv02_rigid/sine"], ["pd", "adaptive*"], 2, {"horizon_steps": 200})
     assert [j.controller for j in jobs] == ["pd", "adaptive", "adaptive_off"]
     assert all(j.iterations == 2 and j.horizon_steps == 200 for j in jobs)
     assert jobs[0].overrides == {"horizon_steps": 200}
 
 
 def test_quick_plan_is_small_and_starts_with_the_rigid_thesis_controllers():
-    jobs = bench.quick_plan()
-    assert [(j.task, j.controller) for j in jobs[:2]] == [("srv02_rigid/sine", "pd"),
-                                                          ("srv02_rigid/sine", "adaptive")]
-    assert len(jobs) <= 4 and all(j.iterations == bench.QUICK_ITERATIONS for j in jobs)
+    jobs = quick_plan()
+    assert [(j.task, j.controller) for j in jobs[:2]] == [
+        ("srv02_rigid/sine", "pd"),
+        ("srv02_rigid/sine", "adaptive"),
+    ]
+    assert len(jobs) <= 4 and all(j.iterations == QUICK_ITERATIONS for j in jobs)
     assert "srv02_flex" not in {j.task.split("/")[0] for j in jobs}
 
 
 def test_bench_writes_summary_runs_figures_recording_and_report(tmp_path, capsys):
     out = tmp_path / "res"
-    code = main(["bench", "--tasks", "srv02_rigid/sine", "--controllers", "pd,adaptive",
-                 *TINY, "--out", str(out), "--jobs", "2", "--quiet"])
+    code = main(
+        [
+            "bench",
+            "--tasks",
+            "srv02_rigid/sine",
+            "--controllers",
+            "pd,adaptive",
+            *TINY,
+            "--out",
+            str(out),
+            "--jobs",
+            "2",
+            "--quiet",
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     assert capsys.readouterr().out.strip() == str(out)  # --quiet: only the directory
     summary = _summary(out)
@@ -87,14 +104,12 @@ def test_unknown_task_or_controller_is_a_one_line_error(capsys):
 
 
 def test_interrupt_in_process_keeps_finished_runs_and_marks_the_rest(tmp_path):
-    jobs = bench.plan(["srv02_rigid/sine"], ["pd", "adaptive", "p"], 2,
-                      {"horizon_steps": 200})
+    jobs = plan(["srv02_rigid/sine"], ["pd", "adaptive", "p"], 2, {"horizon_steps": 200})
 
     def stop_after_first(entry, done, total):
         raise KeyboardInterrupt
 
-    outcome = bench.execute(jobs, tmp_path, workers=1, figures=False,
-                            on_done=stop_after_first)
+    outcome = execute(jobs, tmp_path, workers=1, figures=False, on_done=stop_after_first)
     assert outcome.interrupted_by == signal.SIGINT and outcome.exit_code == 130
     statuses = {j["stem"]: j["status"] for j in _summary(tmp_path)["jobs"]}
     assert sorted(statuses.values()) == ["complete", "incomplete", "incomplete"]
@@ -103,13 +118,35 @@ def test_interrupt_in_process_keeps_finished_runs_and_marks_the_rest(tmp_path):
 
 def test_sigterm_mid_bench_then_resume_finishes_only_what_is_missing(tmp_path):
     out = tmp_path / "res"
-    env = {**os.environ, "MUJOCO_GL": "disable",
-           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    env = {
+        **os.environ,
+        "MUJOCO_GL": "disable",
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
     proc = subprocess.Popen(
-        [sys.executable, "-m", "ilc_mj", "bench", "--tasks", "srv02_rigid/sine",
-         "--iterations", "2", "--set", "horizon_steps=400", "--out", str(out),
-         "--jobs", "2", "--quiet"],
-        env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-m",
+            "ilc_mj",
+            "bench",
+            "--tasks",
+            "srv02_rigid/sine",
+            "--iterations",
+            "2",
+            "--set",
+            "horizon_steps=400",
+            "--out",
+            str(out),
+            "--jobs",
+            "2",
+            "--quiet",
+        ],
+        env=env,
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 120
         while not list((out / "runs").glob("*.json")):
@@ -147,8 +184,19 @@ def test_sigterm_mid_bench_then_resume_finishes_only_what_is_missing(tmp_path):
 
 def test_compare_writes_one_table_one_figure_one_recording(tmp_path, capsys):
     out = tmp_path / "cmp"
-    code = main(["compare", "srv02_rigid/sine", "--controllers", "pd,adaptive", *TINY,
-                 "--out", str(out), "--jobs", "1"])
+    code = main(
+        [
+            "compare",
+            "srv02_rigid/sine",
+            "--controllers",
+            "pd,adaptive",
+            *TINY,
+            "--out",
+            str(out),
+            "--jobs",
+            "1",
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     text = capsys.readouterr().out
     assert "| srv02_rigid/sine | pd (pd) |" in text and "adaptive (adaptive)" in text
@@ -159,32 +207,34 @@ def test_compare_writes_one_table_one_figure_one_recording(tmp_path, capsys):
 
 
 def test_compare_unknown_controller_is_exit_2(tmp_path, capsys):
-    assert main(["compare", "srv02_rigid/sine", "--controllers", "pd,nope",
-                 "--out", str(tmp_path / "x")]) == 2
+    assert (
+        main(["compare", "srv02_rigid/sine", "--controllers", "pd,nope", "--out", str(tmp_path / "x")]) == 2
+    )
     err = capsys.readouterr().err
     assert "no controller 'nope'" in err and err.strip().count("\n") == 0
 
 
 @pytest.mark.parametrize("status", ["incomplete", "failed"])
 def test_resume_reruns_unfinished_and_failed_jobs(tmp_path, status):
-    jobs = bench.plan(["srv02_rigid/sine"], ["pd", "p"], 2, {"horizon_steps": 200})
-    bench.execute(jobs, tmp_path, workers=1, figures=False)
+    jobs = plan(["srv02_rigid/sine"], ["pd", "p"], 2, {"horizon_steps": 200})
+    execute(jobs, tmp_path, workers=1, figures=False)
     summary = _summary(tmp_path)
     summary["jobs"][1]["status"] = status
     (tmp_path / "summary.json").write_text(json.dumps(summary))
     (tmp_path / "runs" / "srv02_rigid_sine__p.json").unlink()
     kept = (tmp_path / "runs" / "srv02_rigid_sine__pd.json").stat().st_mtime_ns
     ran = []
-    outcome = bench.execute(jobs, tmp_path, workers=1, figures=False, resume=True,
-                            on_done=lambda e, d, t: ran.append(e["stem"]))
+    outcome = execute(
+        jobs, tmp_path, workers=1, figures=False, resume=True, on_done=lambda e, d, t: ran.append(e["stem"])
+    )
     assert ran == ["srv02_rigid_sine__p"] and outcome.exit_code == 0
     assert (tmp_path / "runs" / "srv02_rigid_sine__pd.json").stat().st_mtime_ns == kept
 
 
 def test_a_failing_job_is_reported_not_raised(tmp_path):
-    job = bench.plan(["srv02_rigid/sine"], ["pd"], 2, {"horizon_steps": 200})[0]
-    broken = bench.Job.from_dict({**job.to_dict(), "controller": "missing"})
-    outcome = bench.execute([broken, job], tmp_path, workers=1, figures=False)
+    job = plan(["srv02_rigid/sine"], ["pd"], 2, {"horizon_steps": 200})[0]
+    broken = Job.from_dict({**job.to_dict(), "controller": "missing"})
+    outcome = execute([broken, job], tmp_path, workers=1, figures=False)
     statuses = {j["controller"]: j for j in outcome.summary["jobs"]}
     assert statuses["missing"]["status"] == "failed"
     assert "KeyError" in statuses["missing"]["message"]

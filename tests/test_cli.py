@@ -27,8 +27,9 @@ def test_unknown_task_is_one_line_exit_2(capsys):
 
 
 def test_unknown_task_from_the_console_has_no_traceback():
-    proc = subprocess.run([sys.executable, "-m", "ilc_mj", "run", "nope/task"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "ilc_mj", "run", "nope/task"], capture_output=True, text=True
+    )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and proc.stderr.strip().count("\n") == 0
 
@@ -45,8 +46,21 @@ def test_unknown_controller(capsys):
 
 
 def test_run_controller_prints_table_and_saves(tmp_path, capsys):
-    code = main(["run", "srv02_rigid/sine", "--controller", "pd", "--iterations", "3",
-                 "--set", "horizon_steps=1000", "--out", str(tmp_path), "--quiet"])
+    code = main(
+        [
+            "run",
+            "srv02_rigid/sine",
+            "--controller",
+            "pd",
+            "--iterations",
+            "3",
+            "--set",
+            "horizon_steps=1000",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+        ]
+    )
     assert code == 0
     out = capsys.readouterr().out
     assert "max|e|" in out and "not converged" in out

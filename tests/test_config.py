@@ -41,18 +41,21 @@ def test_good_file_loads_with_defaults(tmp_path):
     assert spec.deadzone is None and spec.disturbances == ()
 
 
-@pytest.mark.parametrize("edit, key, fragment", [
-    (("law = \"pd\"", "law = \"pd\"\ngama = 1.0"), "controllers.pd.gama", "unknown key"),
-    (("horizon_steps = 100", "horizon_steps = 100\nhorizon = 3"), "horizon", "unknown key"),
-    (("horizon_steps = 100", "horizon_steps = \"100\""), "horizon_steps", "'100'"),
-    (("horizon_steps = 100", "horizon_steps = 0"), "horizon_steps", "got 0"),
-    (("gamma = 0.8", "gamma = -0.8"), "controllers.pd.gamma", "must be > 0.0, got -0.8"),
-    (("plant = \"srv02_rigid\"", "plant = \"srv03\""), "plant", "unknown plant 'srv03'"),
-    (("law = \"pd\"", "law = \"pdd\""), "controllers.pd.law", "closest: pd"),
-    (("[reference.servo_angle]", "[reference.servo_angel]"), "reference.servo_angel", "unknown key"),
-    (("type = \"sine\"", "type = \"cosine\""), "reference.servo_angle: type", "'cosine'"),
-    (("control_timestep = 0.002", "control_timestep = -1.0"), "control_timestep", "-1.0"),
-])
+@pytest.mark.parametrize(
+    "edit, key, fragment",
+    [
+        (('law = "pd"', 'law = "pd"\ngama = 1.0'), "controllers.pd.gama", "unknown key"),
+        (("horizon_steps = 100", "horizon_steps = 100\nhorizon = 3"), "horizon", "unknown key"),
+        (("horizon_steps = 100", 'horizon_steps = "100"'), "horizon_steps", "'100'"),
+        (("horizon_steps = 100", "horizon_steps = 0"), "horizon_steps", "got 0"),
+        (("gamma = 0.8", "gamma = -0.8"), "controllers.pd.gamma", "must be > 0.0, got -0.8"),
+        (('plant = "srv02_rigid"', 'plant = "srv03"'), "plant", "unknown plant 'srv03'"),
+        (('law = "pd"', 'law = "pdd"'), "controllers.pd.law", "closest: pd"),
+        (("[reference.servo_angle]", "[reference.servo_angel]"), "reference.servo_angel", "unknown key"),
+        (('type = "sine"', 'type = "cosine"'), "reference.servo_angle: type", "'cosine'"),
+        (("control_timestep = 0.002", "control_timestep = -1.0"), "control_timestep", "-1.0"),
+    ],
+)
 def test_bad_values_name_file_key_and_value(tmp_path, edit, key, fragment):
     path = write(tmp_path, GOOD.replace(*edit))
     with pytest.raises(ConfigError) as err:
@@ -78,8 +81,10 @@ def test_disturbance_validation(tmp_path):
     bad = GOOD + '[[disturbances]]\ntype = "payload"\nbody = "bar"\nmass = -1\n'
     with pytest.raises(ConfigError, match="disturbances\\[0\\].mass: must be a number > 0"):
         load_task(write(tmp_path, bad))
-    off = GOOD + ('[[disturbances]]\ntype = "input"\nactuator = "servo_voltage"\nenabled = false\n'
-                  'signal = { type = "hold", value = 1.0 }\n')
+    off = GOOD + (
+        '[[disturbances]]\ntype = "input"\nactuator = "servo_voltage"\nenabled = false\n'
+        'signal = { type = "hold", value = 1.0 }\n'
+    )
     assert load_task(write(tmp_path, off)).disturbances == ()
 
 

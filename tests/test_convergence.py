@@ -10,11 +10,15 @@ import numpy as np
 import pytest
 
 from ilc_mj.config import load_task, task_names
-from ilc_mj.runner import run_controller
+from ilc_mj.run.runner import run_controller
 from ilc_mj.testing import assert_converges, assert_monotone
 
-PINNED = [(task, name) for task in task_names()
-          for name, ctrl in load_task(task).controllers.items() if ctrl.expect is not None]
+PINNED = [
+    (task, name)
+    for task in task_names()
+    for name, ctrl in load_task(task).controllers.items()
+    if ctrl.expect is not None
+]
 
 
 @cache
@@ -30,9 +34,11 @@ def test_converges_within_its_pinned_iteration(task, controller):
     pinned_run(task, controller)
 
 
-@pytest.mark.parametrize("task, controller", [
-    p for p in PINNED if load_task(p[0]).controllers[p[1]].expect.monotone_iterations],
-    ids=lambda x: str(x))
+@pytest.mark.parametrize(
+    "task, controller",
+    [p for p in PINNED if load_task(p[0]).controllers[p[1]].expect.monotone_iterations],
+    ids=lambda x: str(x),
+)
 def test_max_error_decreases_over_the_first_iterations(task, controller):
     # PD-type ILC: |1 − Γ·P(jω)(jω − R)| < 1 above 0.15 rad/s for the SRV02, and the
     # adaptive law's Lyapunov argument (thesis eq. 3.55): both must improve every trial

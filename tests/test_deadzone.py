@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 import ilc_mj
-from ilc_mj.deadzone import deadzone, deadzone_inverse, smooth_inverse, smooth_weights
+from ilc_mj.control.laws.deadzone import deadzone_inverse, smooth_inverse, smooth_weights
+from ilc_mj.env.deadzone import deadzone
 
 BENCH = dict(b_r=0.28, b_l=-0.10, m_r=1.0, m_l=0.85)  # SPEC §3 benchmark default
 
@@ -21,8 +22,7 @@ def test_exact_inverse_is_a_right_inverse():
 def test_smooth_inverse_tends_to_exact_inverse_away_from_zero():
     xi = [BENCH["m_r"], BENCH["m_r"] * BENCH["b_r"], BENCH["m_l"], BENCH["m_l"] * BENCH["b_l"]]
     u = np.concatenate([np.linspace(-3, -0.2, 20), np.linspace(0.2, 3, 20)])
-    np.testing.assert_allclose(smooth_inverse(u, xi, eps0=0.01), deadzone_inverse(u, **BENCH),
-                               atol=1e-6)
+    np.testing.assert_allclose(smooth_inverse(u, xi, eps0=0.01), deadzone_inverse(u, **BENCH), atol=1e-6)
 
 
 def test_smooth_weights_sum_to_one_without_overflow():

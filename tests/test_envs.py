@@ -37,8 +37,8 @@ def rollout(env, acts):
 
 def test_catalogue_is_complete():
     expected = {"srv02_rigid/sine", "srv02_flex/sine", "gimbal/roll", "gimbal/yaw"} | {
-        f"qdrone/{c}" for c in
-        ("sim_z", "sim_x", "sim_y", "sim_yaw", "x", "y", "z1", "z2", "z3", "xy", "xyz")}
+        f"qdrone/{c}" for c in ("sim_z", "sim_x", "sim_y", "sim_yaw", "x", "y", "z1", "z2", "z3", "xy", "xyz")
+    }
     assert expected <= set(TASKS)
 
 
@@ -177,7 +177,7 @@ def test_control_timestep_must_be_a_multiple_of_the_model_timestep():
 def test_euler_angles_match_scipy_zyx():
     from scipy.spatial.transform import Rotation
 
-    from ilc_mj.qdrone import euler_zyx
+    from ilc_mj.plants.qdrone import euler_zyx
 
     rng = np.random.default_rng(0)
     for _ in range(20):

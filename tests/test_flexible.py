@@ -1,6 +1,6 @@
 """Flexible-link adaptive ILC with the smooth dead-zone inverse (thesis §3.2.3, Figs 3.19–3.23).
 
-Unit tests of the pure laws in ``ilc_mj.controllers.flexible``, the gains' validation,
+Unit tests of the pure laws in ``ilc_mj.control.laws.flexible``, the gains' validation,
 the task file's controllers, a short closed-loop smoke run, and (``slow``) the claims of
 the issue on the full 40 s task: RMS s falls ≥ 5× from trial 1 to 10, RMS e at trial 10
 is ≥ 2× lower with the smooth inverse than without, the tip deflection stays bounded, and
@@ -18,21 +18,24 @@ import pytest
 
 import ilc_mj
 from ilc_mj.config import load_task
-from ilc_mj.controllers import LAWS
-from ilc_mj.controllers import flexible as fx
-from ilc_mj.deadzone import deadzone, smooth_inverse
+from ilc_mj.control.laws import flexible as fx
+from ilc_mj.control.laws.deadzone import smooth_inverse
+from ilc_mj.control.policies.flexible import FlexibleGains
+from ilc_mj.control.registry import LAWS
+from ilc_mj.env.deadzone import deadzone
 from ilc_mj.errors import ConfigError
-from ilc_mj.runner import run_controller
+from ilc_mj.run.runner import run_controller
 
 TASK = "srv02_flex/sine"
 # Targets of the issue (SPEC §7, Figs 3.19–3.23), not thesis numbers: the thesis gives none.
-MIN_RMS_S_DROP = 5.0           # RMS s, trial 1 / trial 10, with the inverse
-MIN_WITH_WITHOUT_RATIO = 2.0   # RMS e at trial 10, without / with the inverse
-MAX_TIP_MM = 5.0               # |p| bound over all trials (link length 435 mm)
-XI = (1.0, 0.28, 0.85, 0.85 * -0.10)   # the benchmark dead-zone as ξ (SPEC §3 signs)
+MIN_RMS_S_DROP = 5.0  # RMS s, trial 1 / trial 10, with the inverse
+MIN_WITH_WITHOUT_RATIO = 2.0  # RMS e at trial 10, without / with the inverse
+MAX_TIP_MM = 5.0  # |p| bound over all trials (link length 435 mm)
+XI = (1.0, 0.28, 0.85, 0.85 * -0.10)  # the benchmark dead-zone as ξ (SPEC §3 signs)
 
 
 # --- pure laws ---------------------------------------------------------------------------
+
 
 def test_sliding_variable_vanishes_on_the_reference_and_has_the_thesis_sign():
     assert fx.sliding_s(0.0, 0.0, 5.0) == 0.0
@@ -54,8 +57,9 @@ def test_reference_acceleration_is_the_derivative_of_the_reference_velocity():
 @pytest.mark.parametrize("xi", [XI, (0.9, 0.2, 1.1, -0.05), (1.0, 0.01, 1.0, -0.01)])
 def test_scalar_smooth_inverse_matches_the_array_one(xi):
     for u in np.linspace(-2.0, 2.0, 41):
-        assert math.isclose(fx.smooth_inverse_scalar(float(u), xi, 0.01),
-                            float(smooth_inverse(u, xi, 0.01)), abs_tol=1e-12)
+        assert math.isclose(
+            fx.smooth_inverse_scalar(float(u), xi, 0.01), float(smooth_inverse(u, xi, 0.01)), abs_tol=1e-12
+        )
 
 
 def test_psi_bar_parametrises_the_inverse_away_from_zero():
@@ -75,11 +79,12 @@ def test_xi_adaptation_raises_the_right_breakpoint_when_the_hub_lags():
     # lagging on a positive command: s < 0 → m̂_r b̂_r up, m̂_r down (v grows)
     xi = fx.xi_step(xi0, u_d, v, -0.1, 0.5, 0.01, 0.002, 0.1, 10.0, 2.0)
     assert xi[1] > xi0[1] and xi[0] < xi0[0]
-    assert xi[2:] == pytest.approx(xi0[2:], abs=1e-12)   # φ_l ≈ 0: left side untouched
+    assert xi[2:] == pytest.approx(xi0[2:], abs=1e-12)  # φ_l ≈ 0: left side untouched
     assert fx.smooth_inverse_scalar(u_d, xi, 0.01) > v
     # lagging on a negative command: s > 0 → m̂_l b̂_l more negative
-    xi = fx.xi_step(xi0, -0.2, fx.smooth_inverse_scalar(-0.2, xi0, 0.01), 0.1, 0.5, 0.01,
-                    0.002, 0.1, 10.0, 2.0)
+    xi = fx.xi_step(
+        xi0, -0.2, fx.smooth_inverse_scalar(-0.2, xi0, 0.01), 0.1, 0.5, 0.01, 0.002, 0.1, 10.0, 2.0
+    )
     assert xi[3] < xi0[3]
 
 
@@ -133,34 +138,49 @@ def test_disturbance_learning_and_q_filter():
     assert np.allclose(w, 0.5 * s)
     assert np.all(np.abs(fx.learn_disturbance(np.zeros(n), 100 * np.ones(n), 1.0, 2.0)) <= 2.0)
     fast = 0.01 * np.sin(2 * np.pi * 5.0 * t)
-    assert np.array_equal(fx.learn_disturbance(np.zeros(n), s + fast, 0.5, 10.0, 0.0, dt),
-                          0.5 * (s + fast))  # cutoff 0: the thesis' Q = 1
+    assert np.array_equal(
+        fx.learn_disturbance(np.zeros(n), s + fast, 0.5, 10.0, 0.0, dt), 0.5 * (s + fast)
+    )  # cutoff 0: the thesis' Q = 1
     w = fx.learn_disturbance(np.zeros(n), s + fast, 0.5, 10.0, 1.0, dt)
     inner = slice(1000, n - 1000)
-    assert np.max(np.abs(w[inner] - 0.5 * s[inner])) < 0.05 * 0.5 * 0.01   # slow part kept
-    assert np.std(w[inner] - 0.5 * s[inner]) < 0.05 * np.std(0.5 * fast)   # 5 Hz removed
+    assert np.max(np.abs(w[inner] - 0.5 * s[inner])) < 0.05 * 0.5 * 0.01  # slow part kept
+    assert np.std(w[inner] - 0.5 * s[inner]) < 0.05 * np.std(0.5 * fast)  # 5 Hz removed
 
 
 # --- configuration -----------------------------------------------------------------------
 
+
 def test_gains_defaults_are_table_3_1():
-    g = fx.FlexibleGains()
+    g = FlexibleGains()
     assert (g.lam, g.alpha, g.eps, g.eps1, g.beta, g.gamma, g.delta, g.phi, g.mu, g.eps0) == (
-        5.0, 0.1, 1e-3, 1e-5, 2.0, 0.5, 0.1, 0.5, 0.2, 0.01)
+        5.0,
+        0.1,
+        1e-3,
+        1e-5,
+        2.0,
+        0.5,
+        0.1,
+        0.5,
+        0.2,
+        0.01,
+    )
     assert g.xi0 == (1.0, 0.01, 1.0, -0.01) and g.inverse == "smooth"
-    assert LAWS["flexible"].gains is fx.FlexibleGains
+    assert LAWS["flexible"].gains is FlexibleGains
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"inverse": "magic"}, "inverse"),
-    ({"inverse": "exact"}, "oracle"),
-    ({"oracle": True}, "only for inverse"),
-    ({"xi0": (1.0, 0.01, 1.0, 0.01)}, "m_l b_l"),
-    ({"xi0": (1.0, 0.01, 1.0)}, "4 entries"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"inverse": "magic"}, "inverse"),
+        ({"inverse": "exact"}, "oracle"),
+        ({"oracle": True}, "only for inverse"),
+        ({"xi0": (1.0, 0.01, 1.0, 0.01)}, "m_l b_l"),
+        ({"xi0": (1.0, 0.01, 1.0)}, "4 entries"),
+    ],
+)
 def test_gains_reject_inconsistent_settings(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        fx.FlexibleGains(**kwargs)
+        FlexibleGains(**kwargs)
 
 
 def test_task_file_declares_every_flexible_arm_variant():
@@ -173,8 +193,12 @@ def test_task_file_declares_every_flexible_arm_variant():
     assert spec.controllers["adaptive_nodz"].gains.inverse == "none"
     oracle = spec.controllers["adaptive_oracle"].gains
     dz = spec.deadzone
-    assert oracle.oracle and (oracle.oracle_b_r, oracle.oracle_b_l, oracle.oracle_m_r,
-                              oracle.oracle_m_l) == (dz.b_r, dz.b_l, dz.m_r, dz.m_l)
+    assert oracle.oracle and (oracle.oracle_b_r, oracle.oracle_b_l, oracle.oracle_m_r, oracle.oracle_m_l) == (
+        dz.b_r,
+        dz.b_l,
+        dz.m_r,
+        dz.m_l,
+    )
     # the non-oracle variants carry no dead-zone parameters at all
     assert spec.controllers["adaptive_dz"].gains.oracle_b_r is None
 
@@ -186,8 +210,9 @@ def test_exact_inverse_without_oracle_flag_is_a_config_error():
 
 # --- closed loop -------------------------------------------------------------------------
 
+
 def test_short_run_adapts_within_and_learns_between_trials():
-    spec = load_task(TASK, horizon_steps=1000)   # 2 s trials
+    spec = load_task(TASK, horizon_steps=1000)  # 2 s trials
     run = run_controller(spec, "adaptive_dz", iterations=3)
     assert run.status == "complete", run.message
     assert set(run.signals) >= {"s", "r", "u_d", "p"}
@@ -195,7 +220,7 @@ def test_short_run_adapts_within_and_learns_between_trials():
     assert np.all(np.isfinite(run.u)) and np.all(np.abs(run.u) <= 10.0)
     # trial 2 starts where trial 1 left off: identical resets, different inputs
     assert not np.allclose(run.u[0], run.u[1])
-    assert abs(run.signals["r"][0, 0, 0]) < 1e-12     # r_i(0) = 0 (ṗ_r(0) = ṗ(0))
+    assert abs(run.signals["r"][0, 0, 0]) < 1e-12  # r_i(0) = 0 (ṗ_r(0) = ṗ(0))
 
 
 @pytest.mark.parametrize("horizon", [2, 5])
@@ -216,7 +241,8 @@ def test_inverse_none_sends_the_desired_output():
 
 
 def test_tip_recorder_logs_the_samples_the_policy_sees():
-    from ilc_mj.flex_figures import run_variant
+    from ilc_mj.bench.flex import run_variant
+
     run = run_variant("adaptive_dz", 2, load_task(TASK, horizon_steps=300))
     assert run.signals["tip"].shape == run.signals["p"].shape == (2, 300, 1)
     assert np.array_equal(run.signals["tip"], run.signals["p"])
@@ -225,8 +251,10 @@ def test_tip_recorder_logs_the_samples_the_policy_sees():
 
 # --- the issue's claims on the full task (slow) ------------------------------------------
 
+
 def _run(name: str):
-    from ilc_mj.flex_figures import run_variant
+    from ilc_mj.bench.flex import run_variant
+
     return run_variant(name)
 
 
@@ -250,7 +278,8 @@ def test_rms_s_falls_five_fold_by_trial_10(flex_runs):
     s = _rms(flex_runs["adaptive_dz"].signals["s"])
     assert s[0] / s[9] >= MIN_RMS_S_DROP, (
         f"{TASK} · adaptive_dz: RMS s trial 1 {s[0]:.4g} / trial 10 {s[9]:.4g} = "
-        f"{s[0] / s[9]:.2f} < {MIN_RMS_S_DROP}; per trial: {np.round(s, 5).tolist()}")
+        f"{s[0] / s[9]:.2f} < {MIN_RMS_S_DROP}; per trial: {np.round(s, 5).tolist()}"
+    )
 
 
 @pytest.mark.slow
@@ -259,7 +288,8 @@ def test_smooth_inverse_halves_the_trial_10_error(flex_runs):
     without = flex_runs["adaptive_nodz"].rms_error[9, 0]
     assert without / with_inv >= MIN_WITH_WITHOUT_RATIO, (
         f"{TASK}: RMS e at trial 10 without the inverse {np.degrees(without):.4f}° / with it "
-        f"{np.degrees(with_inv):.4f}° = {without / with_inv:.2f} < {MIN_WITH_WITHOUT_RATIO}")
+        f"{np.degrees(with_inv):.4f}° = {without / with_inv:.2f} < {MIN_WITH_WITHOUT_RATIO}"
+    )
 
 
 @pytest.mark.slow
@@ -271,13 +301,14 @@ def test_converges_by_the_pinned_iteration(flex_runs, name):
     trace = np.round(np.degrees(run.max_error[:, 0]), 3).tolist()
     assert run.converged_at is not None and run.converged_at <= expect.converged_within, (
         f"{TASK} · {name}: converged at {run.converged_at}, pinned ≤ {expect.converged_within} "
-        f"(tolerance {np.degrees(expect.tolerance):.3g}°); max|e| per trial [°]: {trace}")
+        f"(tolerance {np.degrees(expect.tolerance):.3g}°); max|e| per trial [°]: {trace}"
+    )
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["adaptive_dz", "adaptive_nodz"])
 def test_tip_deflection_stays_bounded(flex_runs, name):
-    tip = np.abs(flex_runs[name].signals["tip"][..., 0]).max(axis=1) * 1e3   # mm per trial
+    tip = np.abs(flex_runs[name].signals["tip"][..., 0]).max(axis=1) * 1e3  # mm per trial
     assert tip.max() <= MAX_TIP_MM, f"{TASK} · {name}: max |p| per trial [mm] {tip.round(3)}"
     # no trial-to-trial growth at the end (the learning does not excite the link)
     assert tip[9] <= 1.1 * tip[4], f"{TASK} · {name}: max |p| grows: {tip.round(3)}"

@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
 
-from ilc_mj import laws, metrics
-from ilc_mj.controllers.classic import desired_regressor
+from ilc_mj.control.laws import classic as laws
+from ilc_mj.control.policies.classic import desired_regressor
+from ilc_mj.run import metrics
 
 
 def test_p_type_is_eq_2_4_and_converges_on_a_static_plant():
@@ -21,8 +22,7 @@ def test_p_type_is_eq_2_4_and_converges_on_a_static_plant():
 
 def test_p_type_lead_shifts_the_error_and_holds_the_last_sample():
     e = np.arange(5.0)[:, None]
-    np.testing.assert_array_equal(laws.p_type_update(np.zeros((5, 1)), e, 1.0, lead=2)[:, 0],
-                                  [2, 3, 4, 4, 4])
+    np.testing.assert_array_equal(laws.p_type_update(np.zeros((5, 1)), e, 1.0, lead=2)[:, 0], [2, 3, 4, 4, 4])
 
 
 def test_pd_type_sign_convention():
@@ -42,8 +42,9 @@ def test_adaptive_update_and_control_shapes():
     s = np.ones((n, c))
     y = desired_regressor(np.full((n, c), 0.5), np.full((n, c), 2.0))
     assert y.shape == (n, c, 2)
-    h, theta = laws.adaptive_update(np.zeros((n, c)), np.zeros((n, 2)), s, y, beta=1.0,
-                                    gain_l=2.0, h_bound=1.5, theta_bound=10.0)
+    h, theta = laws.adaptive_update(
+        np.zeros((n, c)), np.zeros((n, 2)), s, y, beta=1.0, gain_l=2.0, h_bound=1.5, theta_bound=10.0
+    )
     np.testing.assert_allclose(h, 1.5)  # 2·1 = 2 clipped to 1.5
     np.testing.assert_allclose(theta, [[0.5, 2.0]] * n)
     u = laws.adaptive_control(s[0], h[0], theta[0], y[0], beta=1.0, gain_l=2.0)

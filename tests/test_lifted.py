@@ -13,10 +13,10 @@ import mujoco
 import numpy as np
 
 import ilc_mj
-from ilc_mj import laws
-from ilc_mj.controllers import make_policy
-from ilc_mj.lifted import lifted_matrix, linearize, markov_parameters
-from ilc_mj.runner import run_trials
+from ilc_mj.control.laws import classic as laws
+from ilc_mj.control.lifted import lifted_matrix, linearize, markov_parameters
+from ilc_mj.control.registry import make_policy
+from ilc_mj.run.runner import run_trials
 
 N = 1000  # samples: a 2 s trial keeps G small
 P_GAIN = 0.5
@@ -24,8 +24,9 @@ LEAD = 1
 
 
 def test_one_p_type_update_matches_the_lifted_model():
-    spec = ilc_mj.load_task("srv02_rigid/sine", horizon_steps=N,
-                            **{"controllers.p.p": P_GAIN, "controllers.p.lead": LEAD})
+    spec = ilc_mj.load_task(
+        "srv02_rigid/sine", horizon_steps=N, **{"controllers.p.p": P_GAIN, "controllers.p.lead": LEAD}
+    )
     env = ilc_mj.make(spec)
     policy = make_policy(spec.controllers["p"], env)
     run = run_trials(env, policy, 2, outputs=spec.outputs)

@@ -44,12 +44,12 @@ YAW_PER_THRUST = 0.01234
 
 
 def _flex_chain():
-    """Returns the ilc_mj._flex_chain module (by file path if the package fails to import)."""
+    """Returns the ilc_mj.plants.flex_chain module (by file path if the package fails to import)."""
     try:
-        return importlib.import_module("ilc_mj._flex_chain")
+        return importlib.import_module("ilc_mj.plants.flex_chain")
     except Exception:  # the package __init__ may be mid-edit; the module stands alone
         spec = importlib.util.spec_from_file_location(
-            "_flex_chain", ROOT / "ilc_mj" / "_flex_chain.py"
+            "_flex_chain", ROOT / "ilc_mj" / "plants" / "flex_chain.py"
         )
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
@@ -74,9 +74,7 @@ def hover_data(model: mujoco.MjModel) -> mujoco.MjData:
 
 
 def warnings_of(data: mujoco.MjData) -> dict[str, int]:
-    return {
-        mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(data.warning) if w.number
-    }
+    return {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(data.warning) if w.number}
 
 
 # --------------------------------------------------------------------------- every model
@@ -139,9 +137,9 @@ def test_srv02_drive_constants_follow_quanser(name):
     )
     assert act.biasprm[:3] == pytest.approx([0, 0, -BEMF], rel=1e-5), f"{name}: Bemf"
     assert model.dof_damping[joint.dofadr[0]] == pytest.approx(BEQ), f"{name}: Beq"
-    assert model.dof_armature[joint.dofadr[0]] == pytest.approx(
-        ETA_G * KG**2 * (JM + JTACH), rel=1e-6
-    ), f"{name}: reflected rotor inertia"
+    assert model.dof_armature[joint.dofadr[0]] == pytest.approx(ETA_G * KG**2 * (JM + JTACH), rel=1e-6), (
+        f"{name}: reflected rotor inertia"
+    )
     assert tuple(act.ctrlrange) == (-10, 10), f"{name}: ctrlrange"
 
 
@@ -259,7 +257,7 @@ def test_flex_default_n_and_checked_in_file_match_the_generator():
     assert model.njnt - 1 == fc.DEFAULT_SEGMENTS, "checked-in srv02_flex.xml is not default N"
     text = (MODELS / "srv02_flex.xml").read_text()
     assert text == fc.flex_model_xml(fc.DEFAULT_SEGMENTS), (
-        "models/srv02_flex.xml differs from `python -m ilc_mj._flex_chain` output"
+        "models/srv02_flex.xml differs from `python -m ilc_mj.plants.flex_chain` output"
     )
 
 

@@ -11,16 +11,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from ilc_mj import laws
 from ilc_mj.config import load_task, task_names
-from ilc_mj.controllers import quadrotor as qr
-from ilc_mj.qdrone import build_model
-from ilc_mj.runner import run_controller
+from ilc_mj.control.laws import classic as laws
+from ilc_mj.control.laws.hierarchical import sliding_ilc_update
+from ilc_mj.plants.qdrone import allocation_matrix, build_model, mix
+from ilc_mj.run.runner import run_controller
 from ilc_mj.testing import assert_converges
 
 SPIN = {1: "CW", 2: "CCW", 3: "CCW", 4: "CW"}  # models/README.md
-ROTOR_XY = {1: (-0.0879, -0.1068), 2: (0.0879, -0.1068), 3: (-0.0879, 0.1068),
-            4: (0.0879, 0.1068)}
+ROTOR_XY = {1: (-0.0879, -0.1068), 2: (0.0879, -0.1068), 3: (-0.0879, 0.1068), 4: (0.0879, 0.1068)}
 YAW_PER_THRUST = 0.01234
 LO, HI = np.zeros(4), np.full(4, 5.5)
 HOVER_TOTAL = 1.121 * 9.81
@@ -28,25 +27,41 @@ HOVER_TOTAL = 1.121 * 9.81
 DRONE_TASKS = [n for n in task_names() if n.startswith("qdrone/")]
 GIMBAL_TASKS = [n for n in task_names() if n.startswith("gimbal/")]
 FREE_FLIGHT = ("x", "y", "z1", "z2", "z3", "xy", "xyz")
-COMMANDED = {"x": "x", "y": "y", "z1": "z", "z2": "z", "z3": "z", "xy": "xy", "xyz": "xyz",
-             "sim_x": "x", "sim_y": "y", "sim_z": "z", "sim_yaw": "w"}
+COMMANDED = {
+    "x": "x",
+    "y": "y",
+    "z1": "z",
+    "z2": "z",
+    "z3": "z",
+    "xy": "xy",
+    "xyz": "xyz",
+    "sim_x": "x",
+    "sim_y": "y",
+    "sim_z": "z",
+    "sim_yaw": "w",
+}
 
 
 @pytest.fixture(scope="module")
 def allocation():
-    a = qr.allocation_matrix(build_model())
+    a = allocation_matrix(build_model())
     return a, np.linalg.inv(a)
 
 
 # --------------------------------------------------------------------------- mixer
 
+
 def test_allocation_matrix_matches_the_model_geometry_and_spin(allocation):
     a, _ = allocation
     reaction = {"CW": YAW_PER_THRUST, "CCW": -YAW_PER_THRUST}
-    expected = np.array([[1, 1, 1, 1],
-                         [ROTOR_XY[i][1] for i in range(1, 5)],
-                         [-ROTOR_XY[i][0] for i in range(1, 5)],
-                         [reaction[SPIN[i]] for i in range(1, 5)]])
+    expected = np.array(
+        [
+            [1, 1, 1, 1],
+            [ROTOR_XY[i][1] for i in range(1, 5)],
+            [-ROTOR_XY[i][0] for i in range(1, 5)],
+            [reaction[SPIN[i]] for i in range(1, 5)],
+        ]
+    )
     assert a == pytest.approx(expected, abs=1e-12), f"allocation from the model:\n{a}"
     assert np.linalg.matrix_rank(a) == 4
 
@@ -56,22 +71,23 @@ def test_mix_round_trip_inside_the_rotor_range(allocation):
     rng = np.random.default_rng(0)
     for _ in range(50):
         u = np.array([HOVER_TOTAL, 0, 0, 0]) + rng.uniform(-1, 1, 4) * [3.0, 0.1, 0.1, 0.02]
-        f = qr.mix(u, a_inv, LO, HI)
+        f = mix(u, a_inv, LO, HI)
         assert np.all((f >= 0) & (f <= 5.5)), f"mix({u}) left the range: {f}"
         assert a @ f == pytest.approx(u, abs=1e-12), f"A·mix(U) != U for U = {u}"
 
 
 def test_mix_gives_up_yaw_first_at_saturation(allocation):
     a, a_inv = allocation
-    u = np.array([HOVER_TOTAL, 0.05, -0.03, 0.5])       # yaw far beyond the rotors' range
-    f = qr.mix(u, a_inv, LO, HI)
+    u = np.array([HOVER_TOTAL, 0.05, -0.03, 0.5])  # yaw far beyond the rotors' range
+    f = mix(u, a_inv, LO, HI)
     assert np.all((f >= 0) & (f <= 5.5)), f"saturated mix out of range: {f}"
     achieved = a @ f
     assert achieved[:3] == pytest.approx(u[:3], abs=1e-12), (
-        f"thrust/roll/pitch must be kept when only yaw saturates: {achieved} vs {u}")
+        f"thrust/roll/pitch must be kept when only yaw saturates: {achieved} vs {u}"
+    )
     assert 0 < achieved[3] < u[3], f"yaw must be reduced, same sign: {achieved[3]}"
     # Beyond what any yaw scaling fixes: every rotor is clipped to its range.
-    f = qr.mix(np.array([40.0, 0.0, 0.0, 0.0]), a_inv, LO, HI)
+    f = mix(np.array([40.0, 0.0, 0.0, 0.0]), a_inv, LO, HI)
     assert f == pytest.approx(HI), f"a 40 N thrust demand must clip every rotor to 5.5 N: {f}"
 
 
@@ -85,8 +101,8 @@ def test_mixed_torque_turns_the_drone_the_same_way_in_the_model(allocation, axis
     mujoco.mj_resetDataKeyframe(model, data, model.key("hover").id)
     u = np.array([HOVER_TOTAL, 0.0, 0.0, 0.0])
     u[index] = 0.02 if axis == "yaw" else 0.01
-    data.ctrl[:] = qr.mix(u, a_inv, LO, HI)
-    mujoco.mj_step(model, data, nstep=100)               # 0.2 s
+    data.ctrl[:] = mix(u, a_inv, LO, HI)
+    mujoco.mj_step(model, data, nstep=100)  # 0.2 s
     gyro = data.sensor("imu_gyro").data
     assert gyro[index - 1] > 0.05, f"+U{index + 1} gave body rates {gyro}"
     others = np.delete(gyro, index - 1)
@@ -95,29 +111,32 @@ def test_mixed_torque_turns_the_drone_the_same_way_in_the_model(allocation, axis
 
 def test_yaw_column_signs_follow_the_spin_directions(allocation):
     _, a_inv = allocation
-    column = a_inv[:, 3]          # rotor thrusts per N·m of yaw command
+    column = a_inv[:, 3]  # rotor thrusts per N·m of yaw command
     for i, spin in SPIN.items():
         # a CW rotor's reaction torque is +z: a positive yaw needs more CW thrust
         assert np.sign(column[i - 1]) == (1 if spin == "CW" else -1), (
-            f"rotor_{i} ({spin}): yaw column {column}")
+            f"rotor_{i} ({spin}): yaw column {column}"
+        )
 
 
 # --------------------------------------------------------------------------- learning law
+
 
 def test_sliding_ilc_update_is_the_thesis_law_without_lead_filter_or_rate():
     rng = np.random.default_rng(1)
     h, theta, s, y = (rng.normal(size=(50, 3)) for _ in range(4))
     gain_l, gamma = np.array([1.0, 2.0, 3.0]), np.array([0.1, 0.2, 0.0])
-    h1, th1 = qr.sliding_ilc_update(h, theta, s, y, 0.5, gain_l, gamma, 2.0, 1.5)
-    assert h1 == pytest.approx(np.clip(h + 0.5 * gain_l * s, -2.0, 2.0))       # eqs. 4.13-4.14
+    h1, th1 = sliding_ilc_update(h, theta, s, y, 0.5, gain_l, gamma, 2.0, 1.5)
+    assert h1 == pytest.approx(np.clip(h + 0.5 * gain_l * s, -2.0, 2.0))  # eqs. 4.13-4.14
     assert th1 == pytest.approx(np.clip(theta + 0.5 * gamma * y * s, -1.5, 1.5))  # 4.26-4.27
 
 
 def test_sliding_ilc_update_lead_and_rate():
     s = np.zeros((20, 1))
     s[10] = 1.0
-    h1, _ = qr.sliding_ilc_update(np.zeros((20, 1)), np.zeros((20, 1)), s, np.ones((20, 1)),
-                                  1.0, 2.0, 0.0, 10.0, 10.0, lead=3, rho=0.5)
+    h1, _ = sliding_ilc_update(
+        np.zeros((20, 1)), np.zeros((20, 1)), s, np.ones((20, 1)), 1.0, 2.0, 0.0, 10.0, 10.0, lead=3, rho=0.5
+    )
     assert np.flatnonzero(h1[:, 0]).tolist() == [7] and h1[7, 0] == pytest.approx(1.0)
 
 
@@ -126,7 +145,7 @@ def test_zero_phase_lowpass_keeps_constants_and_ramps_without_lag():
     x = np.hstack([np.full_like(t, 1.121), 0.3 * t])
     out = laws.zero_phase_lowpass(x, 0.8, 0.01)
     assert out[:, 0] == pytest.approx(x[:, 0], abs=1e-12), "Q must pass constants unchanged"
-    inner = slice(200, 800)   # ramps: without lag away from the ends
+    inner = slice(200, 800)  # ramps: without lag away from the ends
     assert out[inner, 1] == pytest.approx(x[inner, 1], abs=1e-4), "Q delays a ramp"
 
 
@@ -148,6 +167,7 @@ def test_controller_uses_its_nominal_mass_not_the_payload():
 
 # --------------------------------------------------------------------------- end to end
 
+
 def _channels(spec, letters: str) -> list[int]:
     names = {"x": "x", "y": "y", "z": "z", "w": "yaw"}
     return [spec.outputs.index(names[c]) for c in letters]
@@ -167,7 +187,8 @@ def test_ilc_converges_and_beats_the_feedback_baseline(task):
         # the other gimbal axis stays within ±0.05 rad in every trial, feedback included
         other = 1 - commanded[0]
         assert np.all(run.max_error[:, other] <= 0.05), (
-            f"{task}: {spec.outputs[other]} left ±0.05 rad: {run.max_error[:, other]}")
+            f"{task}: {spec.outputs[other]} left ±0.05 rad: {run.max_error[:, other]}"
+        )
         first = run.max_error[0, commanded]
     else:
         commanded = _channels(spec, COMMANDED[case])
@@ -175,6 +196,6 @@ def test_ilc_converges_and_beats_the_feedback_baseline(task):
     last = run.max_error[-1]
     ratio = first / last[commanded]
     assert np.all(ratio >= 3.0), (
-        f"{task}: final max|e| {last[commanded]} vs feedback {first}: ratio {ratio} < 3")
+        f"{task}: final max|e| {last[commanded]} vs feedback {first}: ratio {ratio} < 3"
+    )
     assert np.all(last <= 0.05), f"{task}: final max|e| per channel {last} beyond ±0.05"
-

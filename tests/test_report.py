@@ -5,7 +5,9 @@ import shutil
 
 import pytest
 
-from ilc_mj import bench, report
+from ilc_mj.bench import report
+from ilc_mj.bench.execute import execute
+from ilc_mj.bench.plan import plan
 from ilc_mj.cli import main
 from ilc_mj.config import load_task
 
@@ -13,9 +15,8 @@ from ilc_mj.config import load_task
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
-    jobs = bench.plan(["srv02_rigid/sine"], ["pd", "adaptive", "adaptive_off", "p"], 2,
-                      {"horizon_steps": 300})
-    outcome = bench.execute(jobs, out, workers=1)
+    jobs = plan(["srv02_rigid/sine"], ["pd", "adaptive", "adaptive_off", "p"], 2, {"horizon_steps": 300})
+    outcome = execute(jobs, out, workers=1)
     assert outcome.exit_code == 0, outcome.summary
     report.build(out)
     return out
@@ -42,7 +43,7 @@ def test_report_has_a_table_per_thesis_table_with_thesis_numbers(results):
 
 
 def test_report_numbers_are_ours_from_the_saved_runs(results):
-    from ilc_mj.results import Run
+    from ilc_mj.run.results import Run
 
     run = Run.load(results / "runs" / "srv02_rigid_sine__adaptive.json")
     text = (results / "report.md").read_text()
@@ -96,5 +97,4 @@ def test_report_lists_unfinished_jobs(results, tmp_path):
 
 def test_tables_sort_by_thesis_number():
     names = ["Table 4.1", report.OTHER, "Figs 3.19–3.23", "Table 3.2"]
-    assert sorted(names, key=report._table_key) == ["Table 3.2", "Figs 3.19–3.23",
-                                                    "Table 4.1", report.OTHER]
+    assert sorted(names, key=report._table_key) == ["Table 3.2", "Figs 3.19–3.23", "Table 4.1", report.OTHER]

@@ -1,15 +1,13 @@
 """Rerun logging: a recording read back with rerun's own reader, the scene recorder."""
 
-import time
-
 import numpy as np
 import pytest
 import rerun as rr
 
 import ilc_mj
-from ilc_mj import rrlog
+from ilc_mj.bench import rrlog
 from ilc_mj.cli import main
-from ilc_mj.runner import run_controller
+from ilc_mj.run.runner import run_controller
 
 TASK = "srv02_rigid/sine"
 
@@ -47,8 +45,7 @@ def test_recording_has_the_entities_and_timelines(logged):
 
 def test_a_trial_is_one_chunk_of_columns_with_the_run_values(logged):
     path, run, _ = logged
-    data = [c for c in _chunks(path, "/srv02_rigid/sine/adaptive/trials/002/y")
-            if not c.is_static]
+    data = [c for c in _chunks(path, "/srv02_rigid/sine/adaptive/trials/002/y") if not c.is_static]
     assert len(data) == 1, "a trial's series must arrive as one send_columns chunk"
     chunk = data[0]
     assert chunk.num_rows == run.t.shape[0]
@@ -61,8 +58,7 @@ def test_a_trial_is_one_chunk_of_columns_with_the_run_values(logged):
 
 def test_metrics_are_one_row_per_iteration(logged):
     path, run, _ = logged
-    rows = [c for c in _chunks(path, "/srv02_rigid/sine/adaptive/metrics/max_abs_error")
-            if not c.is_static]
+    rows = [c for c in _chunks(path, "/srv02_rigid/sine/adaptive/metrics/max_abs_error") if not c.is_static]
     assert sum(c.num_rows for c in rows) == run.iterations
     assert all(c.timeline_names == ["iteration"] for c in rows)
 
@@ -89,8 +85,25 @@ def test_scene_round_trips_through_npz(logged, tmp_path):
 
 def test_run_rrd_logs_every_trial_live(tmp_path, capsys):
     rrd = tmp_path / "live.rrd"
-    assert main(["run", TASK, "-c", "pd", "-k", "2", "--set", "horizon_steps=200",
-                 "--out", str(tmp_path), "--rrd", str(rrd)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                TASK,
+                "-c",
+                "pd",
+                "-k",
+                "2",
+                "--set",
+                "horizon_steps=200",
+                "--out",
+                str(tmp_path),
+                "--rrd",
+                str(rrd),
+            ]
+        )
+        == 0
+    )
     assert f"recording {rrd}" in capsys.readouterr().out
     contents = rrlog.recording_contents(rrd)
     for trial in (1, 2):
@@ -103,19 +116,3 @@ def test_sink_flags_are_exclusive(capsys):
     with pytest.raises(SystemExit):
         main(["run", TASK, "-c", "pd", "--rrd", "a.rrd", "--spawn"])
     assert "not allowed with" in capsys.readouterr().err
-
-
-def test_logging_costs_under_a_tenth_of_the_run():
-    spec = ilc_mj.load_task(TASK, horizon_steps=2000)
-    env = rrlog.SceneRecorder(ilc_mj.make(spec), trials=rrlog.scene_trials(3))
-    t0 = time.process_time()
-    run = run_controller(spec, "pd", 3, env=env)
-    run_cpu = time.process_time() - t0
-    import tempfile
-    from pathlib import Path
-
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.process_time()
-        rrlog.write_recording(Path(tmp) / "x.rrd", [(run, env.scene())], "cost")
-        log_cpu = time.process_time() - t0
-    assert log_cpu < 0.10 * run_cpu, f"logging {log_cpu:.3f} s CPU vs run {run_cpu:.3f} s"

@@ -3,9 +3,9 @@ import pytest
 from dm_control import suite
 
 import ilc_mj
-from ilc_mj.controllers import make_policy
-from ilc_mj.results import Run
-from ilc_mj.runner import run_controller, run_trials
+from ilc_mj.control.registry import make_policy
+from ilc_mj.run.results import Run
+from ilc_mj.run.runner import run_controller, run_trials
 
 
 def test_runner_works_with_any_dm_control_environment_and_policy():

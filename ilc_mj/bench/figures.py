@@ -1,0 +1,275 @@
+"""Report figures (PNG), drawn the same way for every task: matplotlib with the Agg canvas.
+
+Each ``plot_*`` function takes saved or fresh :class:`~ilc_mj.run.results.Run` objects, returns
+the matplotlib ``Figure`` and, given ``path``, also writes it there atomically (a PNG).
+No pyplot state is used, so the functions are safe in worker processes and threads.
+
+Trials are numbered from 1 as in the thesis; a negative number counts from the end
+(``-1`` is the last trial). Angles are drawn in degrees (``Run.display_scale``), time in s.
+
+    plot_tracking(run, (1, 2, -1), "fig.png")   # y_d and y at trials 1, 2 and last
+    plot_error(run, (1, 2, -1), "err.png")      # e(t) at those trials
+    plot_signal(run, "s", (1, 2, -1), "s.png")  # a controller signal (sliding variable s)
+    plot_convergence([run_a, run_b], "c.png")   # max |e| per iteration, log y, one line each
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from ilc_mj.run.results import Run, atomic_write
+
+DPI = 110
+#: trial colours, first to last (colour-blind safe: Okabe–Ito)
+TRIAL_COLOURS = ("#E69F00", "#56B4E9", "#009E73", "#CC79A7", "#0072B2", "#D55E00")
+VARIANT_COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#F0E442")
+
+
+def resolve_trials(run: Run, trials: Sequence[int]) -> list[int]:
+    """Returns the 1-based trial numbers ``trials`` names in ``run`` (negative counts from
+    the end), in order, without duplicates or trials the run does not have."""
+    out: list[int] = []
+    for k in trials:
+        i = k if k > 0 else run.iterations + 1 + k
+        if 1 <= i <= run.iterations and i not in out:
+            out.append(i)
+    return out
+
+
+def _new_figure(rows: int, width: float = 7.5, row_height: float = 2.4) -> Figure:
+    # Fixed margins (in inches, converted to fractions): constrained layout would cost
+    # about half the drawing time of a figure.
+    height = 0.9 + row_height * rows
+    fig = Figure(figsize=(width, height), dpi=DPI)
+    FigureCanvasAgg(fig)
+    fig.subplots_adjust(
+        left=0.9 / width,
+        right=1 - 0.2 / width,
+        bottom=0.5 / height,
+        top=1 - 0.35 / height,
+        hspace=0.45 * 2.4 / row_height,
+    )
+    return fig
+
+
+def save_figure(fig: Figure, path: str | Path) -> Path:
+    """Writes ``fig`` as a PNG to ``path`` atomically; returns the path."""
+    path = Path(path)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI)
+    atomic_write(path, lambda f: f.write(buf.getvalue()))
+    return path
+
+
+def _finish(fig: Figure, path: str | Path | None) -> Figure:
+    if path is not None:
+        save_figure(fig, path)
+    return fig
+
+
+def _title(run: Run, what: str) -> str:
+    return f"{run.task} · {run.controller} ({run.law}): {what}"
+
+
+def _channel_plot(
+    run: Run,
+    arrays: dict[str, np.ndarray],
+    trials: Sequence[int],
+    what: str,
+    reference: np.ndarray | None,
+    names: Sequence[str],
+    scale: np.ndarray,
+    units: Sequence[str],
+    path,
+) -> Figure:
+    chosen = resolve_trials(run, trials)
+    n = len(names)
+    fig = _new_figure(n)
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+    for c, ax in enumerate(axes):
+        if reference is not None and reference.shape[0]:
+            ax.plot(run.t, reference[0, :, c] * scale[c], color="black", lw=1.2, ls="--", label="reference")
+        for j, i in enumerate(chosen):
+            ax.plot(
+                run.t,
+                arrays["data"][i - 1, :, c] * scale[c],
+                lw=1.0,
+                color=TRIAL_COLOURS[j % len(TRIAL_COLOURS)],
+                label=f"trial {i}",
+            )
+        ax.set_ylabel(f"{names[c]} [{units[c]}]" if units[c] else names[c])
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(_title(run, what), fontsize=9)
+    axes[0].legend(fontsize=7, loc="best", ncol=min(4, len(chosen) + 1))
+    axes[-1].set_xlabel("time [s]")
+    return _finish(fig, path)
+
+
+def plot_tracking(run: Run, trials: Sequence[int] = (1, 2, -1), path: str | Path | None = None) -> Figure:
+    """Plots y_d (dashed) and y at the given trials, one panel per output channel."""
+    scale = run.display_scale()
+    units = run.display_units()
+    return _channel_plot(run, {"data": run.y}, trials, "tracking", run.y_d, run.outputs, scale, units, path)
+
+
+def plot_error(run: Run, trials: Sequence[int] = (1, 2, -1), path: str | Path | None = None) -> Figure:
+    """Plots e = y_d − y over time at the given trials, one panel per output channel."""
+    scale = run.display_scale()
+    units = run.display_units()
+    return _channel_plot(
+        run, {"data": run.e}, trials, "tracking error e = y_d − y", None, run.outputs, scale, units, path
+    )
+
+
+def plot_input(run: Run, trials: Sequence[int] = (1, 2, -1), path: str | Path | None = None) -> Figure:
+    """Plots the control input u over time at the given trials, one panel per actuator."""
+    ones = np.ones(len(run.actuators))
+    return _channel_plot(
+        run, {"data": run.u}, trials, "input u", None, run.actuators, ones, [""] * len(run.actuators), path
+    )
+
+
+def plot_signal(
+    run: Run, name: str, trials: Sequence[int] = (1, 2, -1), path: str | Path | None = None
+) -> Figure:
+    """Plots a controller signal (``run.signals[name]``, e.g. the sliding variable ``s``)."""
+    if name not in run.signals:
+        raise KeyError(
+            f"{run.task} · {run.controller}: no signal {name!r} (has: {', '.join(run.signals) or 'none'})"
+        )
+    data = run.signals[name]
+    width = data.shape[-1]
+    labels = [name] if width == 1 else [f"{name}[{c}]" for c in range(width)]
+    return _channel_plot(
+        run, {"data": data}, trials, f"signal {name}", None, labels, np.ones(width), [""] * width, path
+    )
+
+
+def convergence_metric(run: Run) -> tuple[np.ndarray, str, float | None]:
+    """Returns (max |e| per iteration over all channels (K,), its unit, the tolerance in
+    that unit). Degrees when every output is an angle, else the task's units, so the
+    curve crosses the tolerance line where ``converged_at`` says."""
+    values = run.max_error.max(axis=1) if run.iterations else np.zeros(0)
+    tol = run.tolerance
+    if run.angular and all(run.angular):
+        scale = 180.0 / np.pi
+        return values * scale, "deg", None if tol is None else tol * scale
+    unit = "m" if not any(run.angular) else "task units"
+    return values, unit, tol
+
+
+def plot_convergence(
+    runs: Sequence[Run], path: str | Path | None = None, labels: Sequence[str] | None = None, title: str = ""
+) -> Figure:
+    """Plots max |e| per iteration on a log scale, one line per run (variant), with each
+    run's tolerance as a dotted line of the same colour."""
+    fig = _new_figure(1, row_height=3.4)
+    ax = fig.subplots()
+    units = set()
+    tolerances: dict[float, str] = {}
+    for j, run in enumerate(runs):
+        values, unit, tol = convergence_metric(run)
+        units.add(unit)
+        colour = VARIANT_COLOURS[j % len(VARIANT_COLOURS)]
+        label = (
+            labels[j]
+            if labels is not None
+            else (
+                f"{run.controller}" if len({r.task for r in runs}) == 1 else f"{run.task} · {run.controller}"
+            )
+        )
+        if run.converged_at is not None:
+            label += f" (converged at {run.converged_at})"
+        ax.semilogy(
+            np.arange(1, len(values) + 1),
+            np.maximum(values, 1e-12),
+            marker="o",
+            ms=3,
+            lw=1.2,
+            color=colour,
+            label=label,
+        )
+        if tol is not None and tol not in tolerances:
+            tolerances[tol] = colour
+    for tol, colour in tolerances.items():
+        ax.axhline(tol, color=colour, ls=":", lw=1.0)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel(f"max |e| [{' / '.join(sorted(units))}]" if units else "max |e|")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.xaxis.get_major_locator().set_params(integer=True)
+    if runs:
+        ax.set_title(
+            title or (runs[0].task if len({r.task for r in runs}) == 1 else "max |e| per iteration"),
+            fontsize=9,
+        )
+        ax.legend(fontsize=7, loc="best")
+    return _finish(fig, path)
+
+
+def plot_comparison(runs: Sequence[Run], path: str | Path | None = None, title: str = "") -> Figure:
+    """Plots, for variants of one task: max |e| per iteration (log y, one line each) and
+    |e(t)| of each variant's last trial (max over channels)."""
+    fig = _new_figure(2, row_height=3.0)
+    ax_c, ax_e = fig.subplots(2, 1)
+    for j, run in enumerate(runs):
+        colour = VARIANT_COLOURS[j % len(VARIANT_COLOURS)]
+        values, unit, tol = convergence_metric(run)
+        label = run.controller + (
+            f" (converged at {run.converged_at})" if run.converged_at is not None else ""
+        )
+        ax_c.semilogy(
+            np.arange(1, len(values) + 1),
+            np.maximum(values, 1e-12),
+            marker="o",
+            ms=3,
+            color=colour,
+            label=label,
+        )
+        if tol is not None:
+            ax_c.axhline(tol, color=colour, ls=":", lw=1.0)
+        if run.iterations:
+            scale = 180.0 / np.pi if run.angular and all(run.angular) else 1.0
+            abs_e = np.max(np.abs(run.e[-1]), axis=1) * scale
+            ax_e.plot(run.t, abs_e, lw=0.9, color=colour, label=f"{run.controller}, trial {run.iterations}")
+        ax_c.set_ylabel(f"max |e| [{unit}]")
+        ax_e.set_ylabel(f"|e(t)| [{unit}]")
+    ax_c.set_xlabel("iteration")
+    ax_e.set_xlabel("time [s]")
+    for ax in (ax_c, ax_e):
+        ax.grid(True, which="both", alpha=0.3)
+        if runs:
+            ax.legend(fontsize=7, loc="best")
+    ax_c.xaxis.get_major_locator().set_params(integer=True)
+    if runs:
+        ax_c.set_title(title or f"{runs[0].task}: " + ", ".join(r.controller for r in runs), fontsize=9)
+    return _finish(fig, path)
+
+
+def run_figures(
+    run: Run, directory: str | Path, stem: str, trials: Sequence[int] = (1, 2, -1)
+) -> dict[str, Path]:
+    """Writes the per-run figures (tracking, error, input and every signal) as
+    ``<directory>/<stem>_<kind>.png``; returns {kind: path}. Nothing for an empty run."""
+    directory = Path(directory)
+    out: dict[str, Path] = {}
+    if run.iterations == 0:
+        return out
+    jobs = {
+        "tracking": lambda p: plot_tracking(run, trials, p),
+        "error": lambda p: plot_error(run, trials, p),
+        "input": lambda p: plot_input(run, trials, p),
+    }
+    for name in run.signals:
+        if run.signals[name].shape[0]:
+            jobs[f"signal_{name}"] = lambda p, n=name: plot_signal(run, n, trials, p)
+    for kind, draw in jobs.items():
+        path = directory / f"{stem}_{kind}.png"
+        draw(path)
+        out[kind] = path
+    return out

@@ -1,0 +1,158 @@
+"""The jobs of a benchmark: every (task, controller) pair of the catalogue, or a selection.
+
+:func:`plan` lists them from the task files; each controller's ``table``, ``thesis``,
+``baseline`` and ``expect`` travel with its job, so a report needs no task file.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from ilc_mj.config import controller_overrides, load_task, task_names, task_path
+from ilc_mj.errors import ConfigError
+from ilc_mj.run.results import run_stem
+
+#: --quick: (plant, number of controllers) — the rigid arm's first two thesis controllers
+#: and one controller of the shortest gimbal and drone tasks, 3 iterations each
+QUICK_PLANTS = (("srv02_rigid", 2), ("gimbal", 1), ("qdrone", 1))
+QUICK_ITERATIONS = 3
+
+
+@dataclass(frozen=True)
+class Job:
+    """One (task, controller) run to do, with what the report needs to know about it."""
+
+    task: str
+    controller: str
+    law: str
+    iterations: int
+    horizon_steps: int
+    control_timestep: float
+    table: str = ""
+    baseline: bool = False
+    thesis: dict[str, Any] = field(default_factory=dict)
+    expect: dict[str, Any] | None = None
+    tolerance: float | None = None
+    angular: tuple[bool, ...] = ()
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def stem(self) -> str:
+        """Returns the file stem of the job's run (``srv02_rigid_sine__pd``)."""
+        return run_stem(self.task, self.controller)
+
+    @property
+    def cost(self) -> int:
+        """Returns the number of control steps the job simulates (to schedule long first)."""
+        return self.iterations * self.horizon_steps
+
+    def to_dict(self) -> dict[str, Any]:
+        """Returns the job as JSON-ready data."""
+        out = asdict(self)
+        out["angular"] = list(self.angular)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Job:
+        """Inverse of :meth:`to_dict` (unknown keys, e.g. a job's status, are ignored)."""
+        known = {f for f in cls.__dataclass_fields__}
+        kwargs = {k: v for k, v in data.items() if k in known}
+        kwargs["angular"] = tuple(kwargs.get("angular", ()))
+        return cls(**kwargs)
+
+
+def _select(names: Sequence[str], patterns: Sequence[str] | None, what: str) -> list[str]:
+    if not patterns:
+        return list(names)
+    out: list[str] = []
+    for pattern in patterns:
+        hits = [n for n in names if fnmatch.fnmatchcase(n, pattern)]
+        if not hits:
+            raise ConfigError(
+                f"--{what}", pattern, f"matches no {what[:-1]} (known: {', '.join(names) or 'none'})"
+            )
+        out += [h for h in hits if h not in out]
+    return out
+
+
+def plan(
+    tasks: Sequence[str] | None = None,
+    controllers: Sequence[str] | None = None,
+    iterations: int | None = None,
+    sets: dict[str, Any] | None = None,
+    require_all: bool = False,
+) -> list[Job]:
+    """Returns the jobs: every controller of every catalogue task, in catalogue order.
+
+    ``tasks`` and ``controllers`` filter by name (shell patterns: ``qdrone/*``).
+    ``iterations`` replaces every controller's own; ``sets`` are ``--set`` overrides
+    (task keys, or gains of each controller). With ``require_all``, every name in
+    ``controllers`` must exist in every task (``compare``).
+    """
+    for name in tasks or ():
+        if not any(ch in name for ch in "*?["):
+            task_path(name)  # an unknown name: UnknownTaskError with the closest names
+    jobs: list[Job] = []
+    names = _select(task_names(), tasks, "tasks") if tasks else task_names()
+    for task in names:
+        spec = load_task(task)
+        wanted = list(spec.controllers)
+        if controllers:
+            if require_all:
+                missing = [c for c in controllers if c not in spec.controllers]
+                if missing:
+                    raise ConfigError(
+                        spec.source,
+                        "controllers",
+                        f"no controller {missing[0]!r} (configured: {', '.join(spec.controllers) or 'none'})",
+                    )
+                wanted = list(controllers)
+            else:
+                wanted = [c for c in wanted if any(fnmatch.fnmatchcase(c, p) for p in controllers)]
+        for name in wanted:
+            overrides = controller_overrides(name, dict(sets or {}))
+            job_spec = load_task(task, **overrides) if overrides else spec
+            ctrl = job_spec.controllers[name]
+            expect = None if ctrl.expect is None else asdict(ctrl.expect)
+            jobs.append(
+                Job(
+                    task=task,
+                    controller=name,
+                    law=ctrl.law,
+                    iterations=iterations or ctrl.iterations,
+                    horizon_steps=job_spec.horizon_steps,
+                    control_timestep=job_spec.control_timestep,
+                    table=ctrl.table,
+                    baseline=ctrl.baseline,
+                    thesis=dict(ctrl.thesis),
+                    expect=expect,
+                    tolerance=ctrl.tolerance,
+                    angular=tuple(job_spec.angular),
+                    overrides=overrides,
+                )
+            )
+    if controllers and not jobs:
+        raise ConfigError("--controllers", ",".join(controllers), "matches no controller")
+    return jobs
+
+
+def quick_plan() -> list[Job]:
+    """Returns the ``--quick`` jobs: a first look in well under 30 s (``QUICK_PLANTS``)."""
+    jobs: list[Job] = []
+    specs = [load_task(n) for n in task_names()]
+    for plant, count in QUICK_PLANTS:
+        candidates = sorted(
+            (s for s in specs if s.plant == plant and s.controllers),
+            key=lambda s: (s.horizon_steps * s.control_timestep, s.name),
+        )
+        # the shortest task of the plant that has thesis controllers
+        for spec in candidates:
+            thesis = [c for c, ctrl in spec.controllers.items() if ctrl.table and not ctrl.baseline]
+            if thesis:
+                for name in thesis[:count]:
+                    jobs += plan([spec.name], [name], QUICK_ITERATIONS)
+                break
+    return jobs

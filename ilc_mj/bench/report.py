@@ -1,0 +1,276 @@
+"""``report.md`` from a results directory: thesis tables with our numbers beside them.
+
+Built only from saved files (``summary.json`` and ``runs/``), so ``ilc-mj report DIR``
+rebuilds it at any time. Runs are grouped by their controller's ``table`` field (``Table
+3.2``, ``Figs 3.19–3.23``, ``Table 4.1`` …; runs without one go under "Other runs"), and
+each group is one markdown table: the thesis' reported numbers (the controller's
+``[thesis]`` table, one column per key) beside ours — converged-at iteration, max |e| at
+trial 1 and at the last trial, final RMS e and max |u|, whether the task file's
+``[expect]`` holds. Below each table: max |e| per iteration (log scale, one line per
+variant) per task, and the per-run figures (tracking at trials 1, 2 and last, error,
+input, controller signals).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ilc_mj.bench import figures as figs
+from ilc_mj.bench.layout import FIGURES, FINISHED, REPORT, finished_runs, read_summary
+from ilc_mj.run import metrics
+from ilc_mj.run.results import Run, atomic_write
+
+OTHER = "Other runs"
+#: the most lines a convergence figure gets before it is split per task
+MAX_VARIANTS = 8
+
+
+def _table_key(name: str) -> tuple:
+    """Sorts thesis tables by their first number (Table 3.2 < Figs 3.19 < Table 4.1)."""
+    if name == OTHER:
+        return (1, ())
+    m = re.search(r"(\d+)(?:\.(\d+))?", name)
+    nums = tuple(int(g) for g in m.groups() if g is not None) if m else (999,)
+    return (0, nums, name)
+
+
+def slug(text: str) -> str:
+    """Returns a file-name-safe version of ``text`` (``Table 3.2`` -> ``table_3_2``)."""
+    return re.sub(r"[^a-z0-9]+", "_", text.lower()).strip("_") or "x"
+
+
+def _fmt(x: float | None, digits: int = 4) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "—"
+    return f"{x:.{digits}g}"
+
+
+def _channels(run: Run, values: np.ndarray) -> str:
+    """Formats per-channel display values: ``0.392°`` or ``x 0.012 m, z 0.03 m``."""
+    units = ["°" if u == "deg" else f" {u}" for u in run.display_units()]
+    if len(values) == 1:
+        return f"{_fmt(float(values[0]))}{units[0]}"
+    return ", ".join(f"{o} {_fmt(float(v))}{u}" for o, v, u in zip(run.outputs, values, units, strict=True))
+
+
+def _thesis_value(value: Any) -> str:
+    if isinstance(value, float):
+        return _fmt(value)
+    return str(value).replace("|", "\\|")
+
+
+def _expect_cell(entry: dict[str, Any], run: Run | None) -> str:
+    exp = entry.get("expect")
+    if not exp:
+        return "—"
+    within = exp.get("converged_within")
+    if run is None:
+        return f"— (≤ {within})"
+    tol = exp.get("tolerance", run.tolerance)
+    conv = metrics.converged_at(run.max_error, tol) if run.iterations else None
+    ok = conv is not None and conv <= within
+    if not ok and run.iterations < within:
+        return f"— (≤ {within}; {run.iterations} run)"
+    return f"{'yes' if ok else '**no**'} (≤ {within})"
+
+
+def _tolerance_cell(run: Run | None, entry: dict[str, Any]) -> str:
+    tol = run.tolerance if run is not None else entry.get("tolerance")
+    if tol is None:
+        return "—"
+    angular = entry.get("angular") or (run.angular if run else ())
+    if angular and all(angular):
+        return f"{_fmt(math.degrees(tol), 3)}°"
+    return f"{_fmt(tol, 3)}"
+
+
+def md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return lines
+
+
+def table_rows(group: Sequence[tuple[dict, Run | None]]) -> tuple[list[str], list[list[str]]]:
+    """Returns (header, rows) of one thesis table: the thesis' numbers, then ours."""
+    keys: list[str] = []
+    for entry, _ in group:
+        for k in entry.get("thesis", {}):
+            if k not in keys:
+                keys.append(k)
+    header = (
+        ["task", "controller"]
+        + [f"thesis: {k.replace('_', ' ')}" for k in keys]
+        + [
+            "converged at",
+            "tolerance",
+            "max \\|e\\| trial 1",
+            "max \\|e\\| last",
+            "RMS e last",
+            "max \\|u\\| last",
+            "iterations",
+            "expect",
+            "status",
+        ]
+    )
+    rows = []
+    for entry, run in group:
+        law = entry.get("law", "") + (", baseline" if entry.get("baseline") else "")
+        row = [entry["task"], f"{entry['controller']} ({law})"]
+        row += [_thesis_value(entry["thesis"][k]) if k in entry.get("thesis", {}) else "—" for k in keys]
+        if run is not None and run.iterations:
+            scale = run.display_scale()
+            conv = run.converged_at
+            row += [
+                str(conv) if conv is not None else "not converged",
+                _tolerance_cell(run, entry),
+                _channels(run, run.max_error[0] * scale),
+                _channels(run, run.max_error[-1] * scale),
+                _channels(run, run.rms_error[-1] * scale),
+                ", ".join(_fmt(float(v), 3) for v in run.max_input[-1]),
+                str(run.iterations),
+            ]
+        else:
+            row += ["—", _tolerance_cell(None, entry), "—", "—", "—", "—", "0"]
+        status = entry["status"]
+        if status != "complete" and entry.get("message"):
+            status += f": {entry['message']}".replace("|", "\\|")[:160]
+        row += [_expect_cell(entry, run), status]
+        rows.append(row)
+    return header, rows
+
+
+def _rel(path: Path, root: Path) -> str:
+    return path.relative_to(root).as_posix()
+
+
+def _image(path: Path, root: Path, alt: str) -> str:
+    return f"![{alt}]({_rel(path, root)})"
+
+
+def build(
+    directory: str | Path, *, figures: bool = True, run_figures: bool | None = None, quiet: bool = True
+) -> Path:
+    """Writes ``directory/report.md`` (and its figures) from the saved results; returns its
+    path. ``run_figures`` (default: only the missing ones) redraws the per-run figures."""
+    directory = Path(directory)
+    summary = read_summary(directory)
+    fig_dir = directory / FIGURES
+    loaded = {e["stem"]: (run, scene) for e, run, scene in finished_runs(directory, summary)}
+    entries = summary["jobs"]
+    kind = summary.get("kind", "bench")
+    lines = _header(summary, directory)
+
+    if kind == "compare":
+        group = [(e, loaded.get(e["stem"], (None, None))[0]) for e in entries]
+        header, rows = table_rows(group)
+        lines += ["", "## Comparison", ""] + md_table(header, rows)
+        runs = [r for _, r in group if r is not None and r.iterations]
+        if figures and runs:
+            path = fig_dir / "comparison.png"
+            figs.plot_comparison(runs, path)
+            lines += ["", _image(path, directory, "comparison")]
+    else:
+        groups: dict[str, list[tuple[dict, Run | None]]] = {}
+        for e in entries:
+            groups.setdefault(e.get("table") or OTHER, []).append((e, loaded.get(e["stem"], (None, None))[0]))
+        for name in sorted(groups, key=_table_key):
+            group = groups[name]
+            header, rows = table_rows(group)
+            lines += ["", f"## {name}", ""] + md_table(header, rows)
+            if figures:
+                lines += _group_figures(name, group, directory, fig_dir, run_figures)
+    incomplete = [e for e in entries if e["status"] not in FINISHED]
+    if incomplete:
+        lines += ["", "## Not finished", ""]
+        lines += [
+            f"- {e['task']} · {e['controller']}: {e['status']}"
+            + (f" — {e['message']}" if e.get("message") else "")
+            for e in incomplete
+        ]
+        lines += ["", f"Run `ilc-mj bench --resume {directory}` to finish them."]
+    text = "\n".join(lines).rstrip() + "\n"
+    path = directory / REPORT
+    atomic_write(path, lambda f: f.write(text.encode()))
+    return path
+
+
+def _header(summary: dict[str, Any], directory: Path) -> list[str]:
+    counts = summary.get("counts", {})
+    total = len(summary["jobs"])
+    kind = summary.get("kind", "bench")
+    title = "ilc_mj benchmark" if kind == "bench" else f"ilc_mj {kind}"
+    opts = summary.get("options", {})
+    lines = [
+        f"# {title} — {summary.get('run_id', directory.name)}",
+        "",
+        f"- jobs: {total} ({', '.join(f'{v} {k}' for k, v in sorted(counts.items()))})",
+        f"- started {summary.get('created', '?')}, "
+        + (f"finished {summary['finished']}" if summary.get("finished") else "**not finished** (interrupted)")
+        + (f", wall time {summary['wall_time_s']:.1f} s" if summary.get("wall_time_s") else "")
+        + f" on {summary.get('host', {}).get('cpus', '?')} cores "
+        f"({summary.get('workers', '?')} workers)",
+    ]
+    if opts:
+        lines.append(
+            "- options: " + ", ".join(f"{k} = {v}" for k, v in opts.items() if v not in (None, False, [], {}))
+        )
+    versions = summary.get("versions", {})
+    if versions:
+        lines.append("- " + ", ".join(f"{k} {v}" for k, v in versions.items()))
+    lines += [
+        "",
+        "Thesis columns come from each controller's `[thesis]` table in its task "
+        "file; ours are measured on the full nonlinear MuJoCo model. max \\|e\\| is "
+        "per output channel (° for angles, m otherwise); *converged at* is the first "
+        "trial whose max \\|e\\| is within the tolerance and stays so (SPEC §6); "
+        "*expect* checks the task file's `[expect]` (converged within N iterations).",
+    ]
+    if (directory / "recording.rrd").is_file():
+        lines += ["", "Rerun recording: `recording.rrd` (open with `rerun recording.rrd`)."]
+    return lines
+
+
+def _group_figures(
+    name: str, group: Sequence[tuple[dict, Run | None]], root: Path, fig_dir: Path, run_figures: bool | None
+) -> list[str]:
+    lines: list[str] = []
+    by_task: dict[str, list[Run]] = {}
+    for _, run in group:
+        if run is not None and run.iterations:
+            by_task.setdefault(run.task, []).append(run)
+    if not by_task:
+        return lines
+    all_runs = [r for runs in by_task.values() for r in runs]
+    lines.append("")
+    if len(by_task) > 1 and len(all_runs) <= MAX_VARIANTS:
+        path = fig_dir / f"{slug(name)}_convergence.png"
+        figs.plot_convergence(all_runs, path, title=f"{name}: max |e| per iteration")
+        lines.append(_image(path, root, f"{name} convergence"))
+    else:
+        for task, runs in by_task.items():
+            path = fig_dir / f"{slug(name)}__{slug(task)}_convergence.png"
+            figs.plot_convergence(runs, path, title=f"{task}: max |e| per iteration")
+            lines.append(_image(path, root, f"{task} convergence"))
+    for entry, run in group:
+        if run is None or not run.iterations:
+            continue
+        stem = entry["stem"]
+        expected = {"tracking", "error", "input", *(f"signal_{s}" for s in run.signals)}
+        missing = any(not (fig_dir / f"{stem}_{k}.png").is_file() for k in expected)
+        if run_figures or (run_figures is None and missing):
+            figs.run_figures(run, fig_dir, stem)
+        kinds = sorted(expected, key=lambda k: (k != "tracking", k))
+        lines += [
+            "",
+            f"**{entry['task']} · {entry['controller']}**: "
+            + ", ".join(f"[{k.replace('_', ' ')}]({FIGURES}/{stem}_{k}.png)" for k in kinds),
+            "",
+            _image(fig_dir / f"{stem}_tracking.png", root, f"{entry['task']} {entry['controller']} tracking"),
+        ]
+    return lines

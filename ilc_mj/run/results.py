@@ -1,0 +1,214 @@
+"""The one result type, :class:`Run`, and how it is saved and loaded.
+
+A run is K trials of one controller on one task. Arrays are (trial, time, channel):
+``y_d``, ``y``, ``e`` (K, N, n_outputs), ``u`` (K, N, n_actions), each controller
+signal (K, N, c); ``t`` is (N,) — sample k at t_k = k·Δ (see ``ilc_mj.tracking``).
+
+On disk a run is ``<stem>.json`` (summary: identity, metrics, status; readable and
+diffable) beside ``<stem>.npz`` (compressed arrays). Both are written atomically
+(a temporary file renamed into place), so no half-written file is ever left.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ilc_mj.run import metrics
+
+FORMAT = 1
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_FILE_MODE = 0o666 & ~_umask()  # what open() would give; mkstemp's files are 0600
+
+
+def atomic_write(path: Path, write) -> None:
+    """Calls ``write(file)`` on a temporary file beside ``path``, then renames it there."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, _FILE_MODE)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Writes ``data`` as indented JSON, atomically."""
+    text = json.dumps(data, indent=2, sort_keys=False, allow_nan=False, default=_json_default)
+    atomic_write(path, lambda f: f.write((text + "\n").encode()))
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, tuple):
+        return list(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+@dataclass
+class Run:
+    """K trials of one controller on one task, with their time series and status.
+
+    ``status`` is ``"complete"``, ``"interrupted"`` (stopped by the user; the finished
+    trials are kept) or ``"diverged"`` (``message`` says where); arrays hold only the
+    finished trials. ``tolerance`` (output units) defines ``converged_at``.
+    """
+
+    task: str
+    controller: str
+    law: str
+    dt: float
+    outputs: tuple[str, ...]
+    actuators: tuple[str, ...]
+    angular: tuple[bool, ...]
+    tolerance: float | None
+    t: np.ndarray
+    y_d: np.ndarray
+    y: np.ndarray
+    e: np.ndarray
+    u: np.ndarray
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+    status: str = "complete"
+    message: str = ""
+    requested_iterations: int = 0
+    wall_time: float = 0.0
+    gains: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def iterations(self) -> int:
+        """Returns the number of finished trials K."""
+        return int(self.u.shape[0])
+
+    @property
+    def max_error(self) -> np.ndarray:
+        """Returns max |e| per trial and channel, (K, n_outputs), output units."""
+        return metrics.max_abs(self.e)
+
+    @property
+    def rms_error(self) -> np.ndarray:
+        """Returns RMS e per trial and channel, (K, n_outputs)."""
+        return metrics.rms(self.e)
+
+    @property
+    def max_input(self) -> np.ndarray:
+        """Returns max |u| per trial and channel, (K, n_actions)."""
+        return metrics.max_abs(self.u)
+
+    @property
+    def converged_at(self) -> int | None:
+        """Returns the converged-at iteration (SPEC §6) or None."""
+        if self.tolerance is None or self.status == "diverged":
+            return None
+        return metrics.converged_at(self.max_error, self.tolerance)
+
+    def display_scale(self) -> np.ndarray:
+        """Returns per-output factors to the display unit (deg for angles, else 1)."""
+        return np.where(np.asarray(self.angular, dtype=bool), 180.0 / np.pi, 1.0)
+
+    def display_units(self) -> list[str]:
+        """Returns each output's display unit: ``deg`` for angles, else ``m`` (SPEC §2:
+        every other tracked output is a position in SI units)."""
+        return ["deg" if a else "m" for a in self.angular]
+
+    def summary(self) -> dict[str, Any]:
+        """Returns the JSON-ready summary: identity, status and per-trial metrics."""
+        scale = self.display_scale()
+        return {
+            "format": FORMAT,
+            "task": self.task,
+            "controller": self.controller,
+            "law": self.law,
+            "gains": self.gains,
+            "status": self.status,
+            "message": self.message,
+            "iterations": self.iterations,
+            "requested_iterations": self.requested_iterations,
+            "dt": self.dt,
+            "horizon_steps": int(self.t.shape[0]),
+            "outputs": list(self.outputs),
+            "actuators": list(self.actuators),
+            "angular": list(self.angular),
+            "tolerance": self.tolerance,
+            "converged_at": self.converged_at,
+            "wall_time_s": round(self.wall_time, 3),
+            "metrics": {
+                "max_abs_error": self.max_error.tolist(),
+                "rms_error": self.rms_error.tolist(),
+                "max_abs_error_display": (self.max_error * scale).tolist(),
+                "rms_error_display": (self.rms_error * scale).tolist(),
+                "max_abs_input": self.max_input.tolist(),
+            },
+        }
+
+    def save(self, directory: Path, stem: str | None = None) -> Path:
+        """Writes ``<stem>.npz`` then ``<stem>.json`` into ``directory``; returns the JSON path.
+
+        ``stem`` defaults to ``<task with / as _>__<controller>``. The JSON is written
+        last, so a summary on disk always has its arrays.
+        """
+        directory = Path(directory)
+        stem = stem or run_stem(self.task, self.controller)
+        arrays = {"t": self.t, "y_d": self.y_d, "y": self.y, "e": self.e, "u": self.u}
+        arrays.update({f"signal__{k}": v for k, v in self.signals.items()})
+        atomic_write(directory / f"{stem}.npz", lambda f: np.savez_compressed(f, **arrays))
+        path = directory / f"{stem}.json"
+        write_json(path, self.summary())
+        return path
+
+    @classmethod
+    def load(cls, path: Path) -> Run:
+        """Loads a run saved by :meth:`save` from its JSON (or NPZ) path."""
+        path = Path(path).with_suffix(".json")
+        summary = json.loads(path.read_text())
+        with np.load(path.with_suffix(".npz")) as data:
+            arrays = {k: data[k] for k in data.files}
+        signals = {k.removeprefix("signal__"): v for k, v in arrays.items() if k.startswith("signal__")}
+        return cls(
+            task=summary["task"],
+            controller=summary["controller"],
+            law=summary["law"],
+            dt=summary["dt"],
+            outputs=tuple(summary["outputs"]),
+            actuators=tuple(summary["actuators"]),
+            angular=tuple(summary["angular"]),
+            tolerance=summary["tolerance"],
+            t=arrays["t"],
+            y_d=arrays["y_d"],
+            y=arrays["y"],
+            e=arrays["e"],
+            u=arrays["u"],
+            signals=signals,
+            status=summary["status"],
+            message=summary["message"],
+            requested_iterations=summary["requested_iterations"],
+            wall_time=summary["wall_time_s"],
+            gains=summary["gains"],
+        )
+
+
+def run_stem(task: str, controller: str) -> str:
+    """Returns the file stem of a run: ``srv02_rigid_sine__pd``."""
+    return f"{task.replace('/', '_')}__{controller}"

@@ -1,0 +1,191 @@
+"""Run K trials of one policy on one environment, identically reset before each.
+
+:func:`run_trials` works with any dm_control environment and any policy
+(``policy(time_step) -> action``): it records the action of every step, and y_d, y, e
+when the observation has them (keys ``reference``, ``output``, ``error`` by default).
+A policy with ``end_trial()`` (every :class:`~ilc_mj.control.policies.base.ILCPolicy`) learns
+from the finished trial before the next reset.
+
+Failure handling: a MuJoCo warning (dm_control's ``PhysicsError``), a non-finite
+observation or an output beyond ``divergence_limit`` ends the run with status
+``"diverged"``; Ctrl-C ends it with status ``"interrupted"``. Either way the finished
+trials are kept, and nothing divergent is recorded as numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+
+import numpy as np
+from dm_control.rl import control
+
+from ilc_mj.control.registry import make_policy
+from ilc_mj.env import make
+from ilc_mj.run.results import Run
+
+
+def _as_vector(x) -> np.ndarray:
+    return np.atleast_1d(np.asarray(x, dtype=float)).ravel()
+
+
+def _trial(
+    env, policy, horizon: int, keys: tuple[str, str, str], limit: float, signal_names: tuple[str, ...]
+):
+    ref_key, out_key, err_key = keys
+    time_step = env.reset()
+    obs = time_step.observation
+    has_out, has_ref, has_err = out_key in obs, ref_key in obs, err_key in obs
+    rows: dict[str, list] = {"y_d": [], "y": [], "e": [], "u": [], "t": []}
+    signals: dict[str, list] = {name: [] for name in signal_names}
+    dt = env.control_timestep()
+    # The per-step loop only collects references to the observation's arrays (fresh
+    # every step); conversion and the divergence check happen once per trial.
+    for k in range(horizon):
+        if time_step.last():
+            raise RuntimeError(f"the environment ended its episode after {k} of {horizon} steps")
+        obs = time_step.observation
+        if has_out:
+            rows["y"].append(obs[out_key])
+            if has_ref:
+                rows["y_d"].append(obs[ref_key])
+            if has_err:
+                rows["e"].append(obs[err_key])
+        rows["t"].append(obs["time"][0] if "time" in obs else k * dt)
+        action = policy(time_step)
+        rows["u"].append(action)
+        if signal_names:
+            last = policy.last_signals
+            for name in signal_names:
+                signals[name].append(last[name])
+        time_step = env.step(action)
+    out = {key: np.asarray(v, dtype=float).reshape(len(v), -1) for key, v in rows.items() if key != "t" and v}
+    out["t"] = np.asarray(rows["t"], dtype=float)
+    if has_out:
+        y = out["y"]
+        bad = ~np.isfinite(y) | (np.abs(y) > limit)
+        final = _as_vector(time_step.observation[out_key])
+        if np.any(bad):
+            k = int(np.flatnonzero(np.any(bad, axis=1))[0])
+            raise FloatingPointError(f"output {y[k].tolist()} at step {k}")
+        if not np.all(np.isfinite(final)):
+            raise FloatingPointError(f"output {final.tolist()} at the end of the trial")
+        if not has_ref:
+            out["y_d"] = np.zeros_like(y)
+        if not has_err:
+            out["e"] = out["y_d"] - y
+    return out, {k: np.asarray(v, dtype=float).reshape(len(v), -1) for k, v in signals.items()}
+
+
+def run_trials(
+    env,
+    policy,
+    iterations: int,
+    *,
+    horizon: int | None = None,
+    task: str = "",
+    controller: str = "",
+    law: str = "",
+    tolerance: float | None = None,
+    outputs: tuple[str, ...] = (),
+    actuators: tuple[str, ...] = (),
+    angular: tuple[bool, ...] = (),
+    keys: tuple[str, str, str] = ("reference", "output", "error"),
+    divergence_limit: float = 1e6,
+    on_trial: Callable[[Run], None] | None = None,
+) -> Run:
+    """Runs ``iterations`` trials and returns the :class:`Run`.
+
+    ``horizon`` (control steps per trial) defaults to the policy's. ``on_trial`` is
+    called with the run so far after every finished trial (progress, live tables).
+    """
+    if horizon is None:
+        horizon = getattr(policy, "horizon", None)
+        if horizon is None:
+            raise ValueError("run_trials: give horizon= for a policy without one")
+    signal_names = tuple(getattr(policy, "signal_names", lambda: ())())
+    per_trial: list[dict[str, np.ndarray]] = []
+    per_signal: list[dict[str, np.ndarray]] = []
+    status, message = "complete", ""
+    start = time.perf_counter()
+    t_axis = np.arange(horizon) * env.control_timestep()
+
+    def build() -> Run:
+        def stack(key, width):
+            if per_trial and key in per_trial[0]:
+                return np.stack([r[key] for r in per_trial])
+            return np.zeros((len(per_trial), horizon, width))
+
+        n_out = len(outputs)
+        n_act = int(np.prod(env.action_spec().shape))
+        return Run(
+            task=task,
+            controller=controller,
+            law=law,
+            dt=float(env.control_timestep()),
+            outputs=outputs,
+            actuators=actuators,
+            angular=angular,
+            tolerance=tolerance,
+            t=np.asarray(per_trial[0]["t"]) if per_trial else t_axis,
+            y_d=stack("y_d", n_out),
+            y=stack("y", n_out),
+            e=stack("e", n_out),
+            u=stack("u", n_act),
+            signals={
+                k: np.stack([s[k] for s in per_signal]) if per_signal else np.zeros((0, horizon, 1))
+                for k in signal_names
+            },
+            status=status,
+            message=message,
+            requested_iterations=iterations,
+            wall_time=time.perf_counter() - start,
+        )
+
+    for i in range(1, iterations + 1):
+        try:
+            rows, signals = _trial(env, policy, horizon, keys, divergence_limit, signal_names)
+        except (control.PhysicsError, FloatingPointError) as err:
+            status, message = "diverged", f"trial {i} diverged: {err}"
+            break
+        except KeyboardInterrupt:
+            status, message = "interrupted", f"interrupted during trial {i}"
+            break
+        per_trial.append(rows)
+        per_signal.append(signals)
+        end_trial = getattr(policy, "end_trial", None)
+        if end_trial is not None and i < iterations:
+            end_trial()
+        if on_trial is not None:
+            on_trial(build())
+    return build()
+
+
+def run_controller(
+    spec,
+    controller: str,
+    iterations: int | None = None,
+    on_trial: Callable[[Run], None] | None = None,
+    env=None,
+) -> Run:
+    """Runs the task's configured controller ``controller`` (a ``[controllers.*]`` name)."""
+    ctrl = spec.controllers[controller]
+    env = env if env is not None else make(spec)
+    policy = make_policy(ctrl, env)
+    run = run_trials(
+        env,
+        policy,
+        iterations or ctrl.iterations,
+        horizon=spec.horizon_steps,
+        task=spec.name,
+        controller=controller,
+        law=ctrl.law,
+        tolerance=ctrl.tolerance,
+        outputs=spec.outputs,
+        actuators=tuple(env.physics.named.data.ctrl.axes.row.names),
+        angular=spec.angular,
+        on_trial=on_trial,
+    )
+    run.gains = dataclasses.asdict(ctrl.gains)
+    return run
