@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ilc_mj.config import TaskSpec, load_task
+from ilc_mj.config import load_task
+from ilc_mj.env.spec import TaskSpec
 from ilc_mj.run.results import Run
 from ilc_mj.run.runner import run_controller
 
