@@ -6,8 +6,6 @@ Every number a test compares against is either derived here from the published c
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 import math
 from pathlib import Path
 
@@ -16,6 +14,8 @@ import numpy as np
 import pytest
 from scipy.linalg import eigh
 from scipy.optimize import brentq
+
+from ilc_mj.plants import flex_chain, srv02_flex
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
@@ -43,20 +43,15 @@ SPIN = {1: "CW", 2: "CCW", 3: "CCW", 4: "CW"}
 YAW_PER_THRUST = 0.01234
 
 
-def _flex_chain():
-    """Returns the ilc_mj.plants.flex_chain module (by file path if the package fails to import)."""
-    try:
-        return importlib.import_module("ilc_mj.plants.flex_chain")
-    except Exception:  # the package __init__ may be mid-edit; the module stands alone
-        spec = importlib.util.spec_from_file_location(
-            "_flex_chain", ROOT / "ilc_mj" / "plants" / "flex_chain.py"
-        )
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        return module
+def flex_model(segments: int | None = None) -> mujoco.MjModel:
+    """Returns the flexible-link plant with N = ``segments`` (None: the default N)."""
+    options = srv02_flex.ModelOptions() if segments is None else srv02_flex.ModelOptions(segments=segments)
+    return srv02_flex.build_model(options)
 
 
 def load(name: str) -> mujoco.MjModel:
+    if name == "srv02_flex":  # the MJCF is the plant without its link: the builder adds the chain
+        return flex_model()
     return mujoco.MjModel.from_xml_path(str(MODELS / f"{name}.xml"))
 
 
@@ -239,31 +234,36 @@ def hub_locked_hz(model: mujoco.MjModel) -> np.ndarray:
     return np.sqrt(eigh(stiffness, mass, eigvals_only=True)) / (2 * math.pi)
 
 
-@pytest.mark.parametrize("segments", [None, 20])
+@pytest.mark.parametrize("segments", [None, 6, 16, 20])
 def test_flex_hub_locked_modes_match_the_beam(segments):
-    model = load("srv02_flex") if segments is None else _flex_chain().load_flex_model(segments)
+    model = flex_model(segments)
     hz = hub_locked_hz(model)[:2]
     error = hz / beam_hz() - 1
-    label = "checked-in" if segments is None else f"N={segments}"
+    label = "default N" if segments is None else f"N={segments}"
     assert np.all(np.abs(error) < 0.02), (
         f"srv02_flex ({label}): modes {hz} Hz, errors {100 * error} % vs {beam_hz()} Hz"
     )
 
 
-def test_flex_default_n_and_checked_in_file_match_the_generator():
-    fc = _flex_chain()
-    model = load("srv02_flex")
-    assert fc.DEFAULT_SEGMENTS >= 10, "default N must be at least 10"
-    assert model.njnt - 1 == fc.DEFAULT_SEGMENTS, "checked-in srv02_flex.xml is not default N"
-    text = (MODELS / "srv02_flex.xml").read_text()
-    assert text == fc.flex_model_xml(fc.DEFAULT_SEGMENTS), (
-        "models/srv02_flex.xml differs from `python -m ilc_mj.plants.flex_chain` output"
-    )
+def test_flex_default_model_has_the_default_n_and_the_table_3_1_constants():
+    default = srv02_flex.ModelOptions().segments
+    assert default >= 10, "default N must be at least 10"
+    model = flex_model()
+    assert model.njnt - 1 == default and model.numeric("flex_segments").data[0] == default
+    constants = {n: model.numeric(n).data[0] for n in ("flex_rho", "flex_length", "flex_ei", "flex_tip_mass")}
+    assert constants == {"flex_rho": RHO, "flex_length": LENGTH, "flex_ei": EI, "flex_tip_mass": TIP_MASS}
 
 
-@pytest.mark.parametrize("segments", [10, 15])
+def test_flex_base_mjcf_has_no_link_and_the_builder_checks_n():
+    spec = mujoco.MjSpec.from_file(str(MODELS / "srv02_flex.xml"))
+    assert spec.body("link_0") is None and spec.body("clamp") is not None, "the chain is built, not written"
+    with pytest.raises(ValueError, match="segments"):
+        flex_chain.add_link(spec, 1)
+
+
+@pytest.mark.parametrize("segments", [6, 10, 16])
 def test_flex_chain_mass_and_stiffness(segments):
-    model = _flex_chain().load_flex_model(segments)
+    model = flex_model(segments)
     links = [model.body(f"link_{i}").id for i in range(segments + 1)]
     link_mass = model.body_mass[links].sum()
     assert link_mass == pytest.approx(RHO * LENGTH, rel=1e-6), f"N={segments}: link mass"
@@ -276,6 +276,28 @@ def test_flex_chain_mass_and_stiffness(segments):
     mujoco.mj_forward(model, data)
     tip = data.site("tip").xpos - data.body("hub").xpos
     assert tip[:2] == pytest.approx([LENGTH, 0], abs=1e-9), f"N={segments}: tip not at x = l"
+    hinges = [model.body(f"link_{i}").pos[0] for i in range(1, segments + 1)]
+    assert np.cumsum(hinges) == pytest.approx((np.arange(segments) + 0.5) * LENGTH / segments), (
+        f"N={segments}: hinges not at the segment middles (i - 1/2) dl"
+    )
+    # stiffness-proportional damping c = beta k, beta = 2 zeta_1 / omega_1 (first beam mode)
+    beta = 2 * model.numeric("flex_damping_ratio").data[0] / (2 * math.pi * beam_hz(1)[0])
+    ratios = [model.joint(f"flex_{i}").damping[0] / k[i - 1] for i in range(1, segments + 1)]
+    assert ratios == pytest.approx([beta] * segments, rel=1e-6), f"N={segments}: damping != beta k"
+
+
+@pytest.mark.parametrize("segments", [6, 16])
+def test_flex_random_controls_run_without_warnings_for_other_n(segments):
+    model = flex_model(segments)
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(20240607)
+    substeps = round(CONTROL_PERIOD["srv02_flex"] / model.opt.timestep)
+    assert abs(substeps * model.opt.timestep - CONTROL_PERIOD["srv02_flex"]) < 1e-12
+    low, high = model.actuator_ctrlrange.T
+    for _ in range(round(1.0 / CONTROL_PERIOD["srv02_flex"])):
+        data.ctrl[:] = rng.uniform(low, high)
+        mujoco.mj_step(model, data, nstep=substeps)
+    assert not warnings_of(data) and np.all(np.isfinite(data.qpos)), f"N={segments}: {warnings_of(data)}"
 
 
 def test_flex_free_vibration_at_the_first_mode_and_sensor_rates():

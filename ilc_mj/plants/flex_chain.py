@@ -1,4 +1,4 @@
-"""Generator of ``models/srv02_flex.xml``: the SRV02 hub carrying an N-segment flexible link.
+"""The flexible link of ``models/srv02_flex.xml``, added to its MjSpec as N hinged segments.
 
 The link (thesis Table 3.1: linear density rho, length l, bending stiffness EI, tip mass m_t)
 is a chain of ``segments`` rigid bodies joined by hinges about the vertical axis, each hinge a
@@ -13,55 +13,42 @@ every hinge, with ``beta = 2·zeta_1/omega_1`` so that the first hub-locked bend
 damping ratio ``zeta_1`` (custom numeric ``flex_damping_ratio``) and higher modes proportionally
 more (zeta_n = zeta_1·omega_n/omega_1), which also tames the stiff high chain modes.
 
-The physics constants are read from the ``<custom>`` block of the checked-in
-``models/srv02_flex.xml`` (they live only in the MJCF); ``python -m ilc_mj.plants.flex_chain``
-regenerates that file for :data:`DEFAULT_SEGMENTS`.
-
-The returned XML includes ``common/srv02_*.xml`` by relative path. Load it with
-:func:`load_flex_model`, or with ``mujoco.MjModel.from_xml_string(xml, flex_model_assets())``,
-or write it into the models folder and use ``from_xml_path``.
-
-This module imports nothing from the rest of ``ilc_mj`` on purpose.
+``models/srv02_flex.xml`` is the plant without the chain (hub, clamp, actuator, sensors,
+defaults, the link constants in its ``<custom>`` block); :func:`add_link` adds the chain to
+its MjSpec. ``ilc_mj.plants.srv02_flex.build_model`` is the one caller that compiles it.
 """
 
 from __future__ import annotations
 
 import math
-import sys
-import xml.etree.ElementTree as ET
-from pathlib import Path
 
-from ilc_mj.resources import models_dir
-
-DEFAULT_SEGMENTS = 10
-"""Default N: hub-locked modes 1 and 2 within 0.14 % and 0.40 % of the Euler–Bernoulli beam."""
+import mujoco
 
 CONTROL_PERIOD = 0.002
 """Control period [s] the timestep must divide exactly."""
 
-_COMMON_FILES = (
-    "srv02_defaults.xml",
-    "srv02_base.xml",
-    "srv02_hub.xml",
-    "srv02_actuator.xml",
-    "srv02_sensor.xml",
-)
 _CONSTANTS = ("flex_rho", "flex_length", "flex_ei", "flex_tip_mass", "flex_damping_ratio")
+# Parent of the chain and default class of its elements, both in models/srv02_flex.xml.
+_PARENT, _CLASS = "clamp", "flex_link"
+# A thin aluminium strip: its width 0.02 m (vertical) and thickness serve only the picture and
+# the (irrelevant) inertias about the link's own axis; only rotations about z exist.
+_WIDTH, _THICKNESS = 0.02, 0.0016
+_TIP_RADIUS = 0.01  # m, the tip mass' sphere (picture; its rotary inertia is negligible)
 
 
-def flex_constants(path: Path | None = None) -> dict[str, float]:
-    """Returns the link constants (SI units) from the ``<custom>`` block of srv02_flex.xml.
+def flex_constants(spec: mujoco.MjSpec) -> dict[str, float]:
+    """Returns the link constants (SI units) from the ``<custom>`` numerics of ``spec``.
 
     Keys: flex_rho [kg/m], flex_length [m], flex_ei [N·m²], flex_tip_mass [kg],
     flex_damping_ratio [-].
     """
-    path = path or models_dir() / "srv02_flex.xml"
-    root = ET.parse(path).getroot()
-    values = {el.get("name"): el.get("data") for el in root.iter("numeric")}
-    missing = [name for name in _CONSTANTS if values.get(name) is None]
-    if missing:
-        raise KeyError(f"{path}: <custom> lacks numeric {', '.join(missing)}")
-    return {name: float(values[name]) for name in _CONSTANTS}
+    values: dict[str, float] = {}
+    for name in _CONSTANTS:
+        numeric = spec.numeric(name)
+        if numeric is None or len(numeric.data) != 1:
+            raise KeyError(f"{spec.modelfiledir or 'spec'}: <custom> lacks a scalar numeric {name}")
+        values[name] = float(numeric.data[0])
+    return values
 
 
 def beam_lambdas(mu: float, count: int = 2) -> list[float]:
@@ -121,200 +108,84 @@ def timestep_for(segments: int, constants: dict[str, float]) -> float:
         substeps += 1
 
 
-def _num(x: float) -> str:
-    return f"{x:.7g}"
+def _r(x: float) -> float:
+    # Derived values carry 7 significant digits, the precision the model had when it was
+    # written out as MJCF text: the compiled model, and so every result, stays bitwise that
+    # of the earlier generated models/srv02_flex.xml (the constants themselves have 3-4).
+    return float(f"{x:.7g}")
 
 
-def flex_model_xml(segments: int = DEFAULT_SEGMENTS, constants: dict[str, float] | None = None) -> str:
-    """Returns the full srv02_flex MJCF (str) for a link of ``segments`` (>= 2) segments.
+def _strip_inertia(mass: float, length: float) -> list[float]:
+    """Returns the diagonal inertia [kg·m²] of a segment of the strip about its centre.
 
-    ``constants`` defaults to :func:`flex_constants` of the checked-in model. The string
-    includes ``common/srv02_*.xml``; see the module docstring for how to load it.
+    izz (in-plane) is that of a slender rod, m·length²/12; the other two belong to the strip
+    cross-section and play no part (only rotations about z exist).
     """
-    if not isinstance(segments, int) or segments < 2:
+    izz = mass * length**2 / 12
+    iyy = mass * (length**2 + _WIDTH**2) / 12
+    ixx = mass * (_WIDTH**2 + _THICKNESS**2) / 12
+    return [_r(ixx), _r(iyy), _r(izz)]
+
+
+def add_link(spec: mujoco.MjSpec, segments: int) -> None:
+    """Adds the N = ``segments`` (>= 2) segment link and the tip mass to the srv02_flex spec.
+
+    Under body ``clamp``: ``link_0`` (rigid half-segment [0, dl/2]), ``link_1`` ...
+    ``link_N`` each behind hinge ``flex_i`` at x = (i − ½)·dl (link_N is dl/2 long), then
+    body ``tip_mass`` with site ``tip`` at x = l. Sets the timestep (:func:`timestep_for`)
+    and appends numeric ``flex_segments`` = N. Constants: :func:`flex_constants` of ``spec``.
+    """
+    if isinstance(segments, bool) or not isinstance(segments, int) or segments < 2:
         raise ValueError(f"segments must be an int >= 2, got {segments!r}")
-    c = dict(constants or flex_constants())
+    c = flex_constants(spec)
     rho, length, ei, tip_mass = c["flex_rho"], c["flex_length"], c["flex_ei"], c["flex_tip_mass"]
-    zeta = c["flex_damping_ratio"]
     n = segments
     dl = length / n
     k = ei / dl
     lam1 = beam_lambdas(tip_mass / (rho * length), 1)[0]
-    omega1 = lam1**2 * math.sqrt(ei / (rho * length**4))
-    beta = 2 * zeta / omega1
-    damping = beta * k
-    h = timestep_for(n, c)
-    # A thin aluminium strip: width 0.02 m (vertical) is only for the picture and for the
-    # (irrelevant) inertia about the link's own axis; thickness for the picture only.
-    width, thick = 0.02, 0.0016
+    beta = 2 * c["flex_damping_ratio"] / (lam1**2 * math.sqrt(ei / (rho * length**4)))
+    spec.option.timestep = timestep_for(n, c)  # exact: it must divide the control period
     full_mass, half_mass = rho * dl, rho * dl / 2
 
-    def inertia(mass: float, seg: float) -> str:
-        # in-plane (z) rotary inertia of a slender rod about its centre; the other two
-        # belong to the strip cross-section and play no part (only z rotations exist).
-        izz = mass * seg**2 / 12
-        iyy = mass * (seg**2 + width**2) / 12
-        ixx = mass * (width**2 + thick**2) / 12
-        return f"{_num(ixx)} {_num(iyy)} {_num(izz)}"
+    def segment(parent: mujoco.MjsBody, i: int, pos: float, seg: float, mass: float) -> mujoco.MjsBody:
+        body = parent.add_body(
+            name=f"link_{i}",
+            pos=[_r(pos), 0, 0],
+            mass=_r(mass),
+            ipos=[_r(seg / 2), 0, 0],
+            inertia=_strip_inertia(mass, seg),
+            explicitinertial=True,
+            **({"childclass": _CLASS} if i == 0 else {}),
+        )
+        if i > 0:  # hinge at the body's origin, the middle of the dl of beam it stands for
+            body.add_joint(name=f"flex_{i}", stiffness=[_r(k), 0, 0], damping=[_r(beta * k), 0, 0])
+        body.add_geom(
+            name=f"link_{i}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=[_r(seg / 2), 0, 0],
+            size=[_r(seg / 2), _r(_THICKNESS / 2), _r(_WIDTH / 2)],
+        )
+        return body
 
-    lines: list[str] = []
-    add = lines.append
-    add('<mujoco model="srv02_flex">')
-    add("  <!-- GENERATED by `python -m ilc_mj.plants.flex_chain` (ilc_mj/plants/flex_chain.py); edit the")
-    add("       generator or the <custom> constants at the end, then regenerate.")
-    add("       Quanser SRV02 (high gear, voltage driven; hub shared with srv02_rigid.xml via")
-    add("       common/srv02_*.xml) carrying the FLEXGAGE flexible link with a tip mass,")
-    add(f"       modelled as {n} hinged rigid segments in the horizontal plane (hinges at")
-    add("       segment middles, a rigid half-segment clamped at the root). Constants: thesis")
-    add("       Table 3.1 (rho, l, EI, m_t); derivations in models/README.md. -->")
-    add('  <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>')
-    add("")
-    add(
-        f"  <!-- timestep = {CONTROL_PERIOD:g} s (control period) / {round(CONTROL_PERIOD / h)}:"
-        " about 100 steps per period of"
-    )
-    add("       the 2nd bending mode; the stiff chain modes stay stable because implicitfast")
-    add("       treats the stiffness-proportional hinge damping implicitly")
-    add("       (ilc_mj.plants.flex_chain.timestep_for, models/README.md). -->")
-    add(f'  <option timestep="{_num(h)}" integrator="implicitfast" gravity="0 0 -9.81"/>')
-    add("")
-    add("  <default>")
-    add('    <include file="common/srv02_defaults.xml"/>')
-    add(f"    <!-- k = EI/dl = {_num(ei)}/{_num(dl)} N m/rad; damping = beta*k with")
-    add(
-        f"         beta = 2*zeta_1/omega_1 = 2*{_num(zeta)}/{_num(omega1)} rad/s = {_num(beta)} s"
-        " (zeta_1 = flex_damping_ratio). -->"
-    )
-    add('    <default class="flex_link">')
-    add(
-        f'      <joint type="hinge" axis="0 0 1" limited="false" stiffness="{_num(k)}"'
-        f' damping="{_num(damping)}"/>'
-    )
-    add('      <geom contype="0" conaffinity="0" density="0" group="2" rgba="0.75 0.75 0.8 1"/>')
-    add('      <site group="4" size="0.004" rgba="1 0.2 0.2 1"/>')
-    add("    </default>")
-    add("  </default>")
-    add("")
-    add("  <worldbody>")
-    add('    <light name="top" pos="0 0 1.5" dir="0 0 -1"/>')
-    add('    <include file="common/srv02_base.xml"/>')
-    add('    <body name="hub" pos="0 0 0.1" childclass="srv02">')
-    add('      <include file="common/srv02_hub.xml"/>')
-    add("      <!-- FLEXGAGE clamp: inertia 2e-4 kg m^2 about the shaft (Quanser), centred on the")
-    add("           shaft; its mass (0.1 kg) is an estimate with no effect (fixed axis). -->")
-    add('      <body name="clamp" pos="0 0 0.012">')
-    add('        <inertial pos="0 0 0" mass="0.1" diaginertia="1e-4 1e-4 2e-4"/>')
-    add(
-        '        <geom name="clamp" class="srv02_visual" type="box" size="0.02 0.02 0.012"'
-        ' rgba="0.3 0.3 0.3 1"/>'
-    )
-    add(f"        <!-- rigid root half-segment [0, dl/2], dl = l/N = {_num(dl)} m; mass rho*dl/2 -->")
-    add('        <body name="link_0" childclass="flex_link">')
-    add(
-        f'          <inertial pos="{_num(dl / 4)} 0 0" mass="{_num(half_mass)}"'
-        f' diaginertia="{inertia(half_mass, dl / 2)}"/>'
-    )
-    add(
-        f'          <geom name="link_0" type="box" pos="{_num(dl / 4)} 0 0"'
-        f' size="{_num(dl / 4)} {_num(thick / 2)} {_num(width / 2)}"/>'
-    )
-    indent = "          "
+    body = segment(spec.body(_PARENT), 0, 0.0, dl / 2, half_mass)
     for i in range(1, n + 1):
         last = i == n
-        seg = dl / 2 if last else dl
-        mass = half_mass if last else full_mass
-        parent_pos = dl / 2 if i == 1 else dl
-        add(f'{indent}<body name="link_{i}" pos="{_num(parent_pos)} 0 0">')
-        indent += "  "
-        add(f'{indent}<joint name="flex_{i}"/>')
-        add(
-            f'{indent}<inertial pos="{_num(seg / 2)} 0 0" mass="{_num(mass)}"'
-            f' diaginertia="{inertia(mass, seg)}"/>'
+        body = segment(
+            body, i, dl / 2 if i == 1 else dl, dl / 2 if last else dl, half_mass if last else full_mass
         )
-        add(
-            f'{indent}<geom name="link_{i}" type="box" pos="{_num(seg / 2)} 0 0"'
-            f' size="{_num(seg / 2)} {_num(thick / 2)} {_num(width / 2)}"/>'
-        )
-    add(f"{indent}<!-- tip mass m_t (thesis Table 3.1) at x = l; point mass (rotary inertia of a")
-    add(f"{indent}     0.01 m sphere, 2/5 m r^2, is negligible and only keeps the body valid) -->")
-    add(f'{indent}<body name="tip_mass" pos="{_num(dl / 2)} 0 0">')
-    add(
-        f'{indent}  <inertial pos="0 0 0" mass="{_num(tip_mass)}"'
-        f' diaginertia="{_num(0.4 * tip_mass * 1e-4)} {_num(0.4 * tip_mass * 1e-4)}'
-        f' {_num(0.4 * tip_mass * 1e-4)}"/>'
+    # m_t (thesis Table 3.1) as a point mass at x = l; the rotary inertia of a 0.01 m sphere,
+    # 2/5·m·r², is negligible and only keeps the body valid.
+    tip_inertia = _r(0.4 * tip_mass * _TIP_RADIUS**2)
+    tip = body.add_body(
+        name="tip_mass",
+        pos=[_r(dl / 2), 0, 0],
+        mass=_r(tip_mass),
+        ipos=[0, 0, 0],
+        inertia=[tip_inertia] * 3,
+        explicitinertial=True,
     )
-    add(f'{indent}  <geom name="tip_mass" type="sphere" size="0.01" rgba="0.8 0.3 0.2 1"/>')
-    add(f'{indent}  <site name="tip"/>')
-    add(f"{indent}</body>")
-    for _ in range(n):
-        indent = indent[:-2]
-        add(f"{indent}</body>")
-    add("        </body>")
-    add("      </body>")
-    add("    </body>")
-    add("  </worldbody>")
-    add("")
-    add("  <actuator>")
-    add('    <include file="common/srv02_actuator.xml"/>')
-    add("  </actuator>")
-    add("")
-    add("  <sensor>")
-    add('    <include file="common/srv02_sensor.xml"/>')
-    add("    <!-- tip_deflection: position of site tip in the frame of body hub (3 values);")
-    add("         component 1 (y) is the tip's lateral offset from the hub's rigid line (the")
-    add("         hub x axis, along which the undeformed link lies) [m], the thesis' p. -->")
-    add('    <framepos name="tip_deflection" objtype="site" objname="tip" reftype="body" refname="hub"/>')
-    add("    <!-- tip_deflection_rate: time derivative of tip_deflection (velocity of tip")
-    add("         relative to, and expressed in, the rotating hub frame) [m/s]; component 1. -->")
-    add(
-        '    <framelinvel name="tip_deflection_rate" objtype="site" objname="tip" reftype="body"'
-        ' refname="hub"/>'
+    tip.add_geom(
+        name="tip_mass", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[_TIP_RADIUS, 0, 0], rgba=[0.8, 0.3, 0.2, 1]
     )
-    add("  </sensor>")
-    add("")
-    add("  <keyframe>")
-    add(
-        f'    <key name="home" qpos="{" ".join(["0"] * (n + 1))}"'
-        f' qvel="{" ".join(["0"] * (n + 1))}" ctrl="0"/>'
-    )
-    add("  </keyframe>")
-    add("")
-    add("  <!-- Link constants, read by ilc_mj.plants.flex_chain (SI units):")
-    add("       flex_rho [kg/m], flex_length [m], flex_ei [N m^2], flex_tip_mass [kg]:")
-    add("         thesis Table 3.1;")
-    add("       flex_damping_ratio [-]: first hub-locked mode, our choice (models/README.md);")
-    add("       flex_segments: N of this file (information only). -->")
-    add("  <custom>")
-    for name in _CONSTANTS:
-        add(f'    <numeric name="{name}" data="{_num(c[name])}"/>')
-    add(f'    <numeric name="flex_segments" data="{n}"/>')
-    add("  </custom>")
-    add("</mujoco>")
-    return "\n".join(lines) + "\n"
-
-
-def flex_model_assets(directory: Path | None = None) -> dict[str, bytes]:
-    """Returns the include files {"common/<name>": bytes} for ``from_xml_string``."""
-    directory = directory or models_dir()
-    return {f"common/{name}": (directory / "common" / name).read_bytes() for name in _COMMON_FILES}
-
-
-def load_flex_model(segments: int = DEFAULT_SEGMENTS):
-    """Returns a ``mujoco.MjModel`` of the flexible-link SRV02 with ``segments`` segments."""
-    import mujoco  # local import: generating the XML needs no MuJoCo
-
-    return mujoco.MjModel.from_xml_string(flex_model_xml(segments), flex_model_assets())
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Regenerates models/srv02_flex.xml (``python -m ilc_mj.plants.flex_chain [N]``)."""
-    argv = sys.argv[1:] if argv is None else argv
-    segments = int(argv[0]) if argv else DEFAULT_SEGMENTS
-    path = models_dir() / "srv02_flex.xml"
-    path.write_text(flex_model_xml(segments, flex_constants(path)))
-    print(f"wrote {path} (N = {segments})")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    tip.add_site(name="tip")
+    spec.add_numeric(name="flex_segments", data=[n])
