@@ -2,8 +2,9 @@
 
     python benchmarks/bench_flex.py [--controller adaptive_dz] [--iterations 10] [--breakdown]
 
-Prints the seconds for the run (``ilc_mj.runner.run_controller``, as every report uses it)
-and the ratio to the 60 s target. ``--breakdown`` also times, for one trial, the bare
+Prints the seconds for the run (``ilc_mj.run.runner.run_controller``, as every report uses
+it, the tip deflection recorded as in every run of the plant) and the ratio to the 60 s
+target. ``--breakdown`` also times, for one trial, the bare
 environment (zero action, no policy) and the policy's ``act`` alone, to show where the
 time goes. One trial = 20000 control steps of 4 physics steps (0.5 ms, models/README.md).
 """

@@ -4,19 +4,23 @@ Unit tests of the pure laws in ``ilc_mj.control.laws.flexible``, the gains' vali
 the task file's controllers, a short closed-loop smoke run, and (``slow``) the claims of
 the issue on the full 40 s task: RMS s falls ≥ 5× from trial 1 to 10, RMS e at trial 10
 is ≥ 2× lower with the smooth inverse than without, the tip deflection stays bounded, and
-each variant converges by its pinned iteration. The two 10-trial runs go to two worker
-processes (about 1.5 min on a 2-core machine).
+each variant converges by its pinned iteration. The two 10-trial runs go through the
+benchmark's process pool (``ilc_mj.bench.execute``, two workers: about 1.5 min on a 2-core
+machine) and are read back from their saved files, as the report reads them.
 """
 
 from __future__ import annotations
 
 import math
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pytest
 
 import ilc_mj
+from ilc_mj.bench import report
+from ilc_mj.bench.execute import execute
+from ilc_mj.bench.layout import finished_runs
+from ilc_mj.bench.plan import plan
 from ilc_mj.config import load_task
 from ilc_mj.control.laws import flexible as fx
 from ilc_mj.control.laws.deadzone import smooth_inverse
@@ -24,6 +28,7 @@ from ilc_mj.control.policies.flexible import FlexibleGains
 from ilc_mj.control.registry import LAWS
 from ilc_mj.env.deadzone import deadzone
 from ilc_mj.errors import ConfigError
+from ilc_mj.plants.srv02_flex import TIP_SIGNAL
 from ilc_mj.run.runner import run_controller
 
 TASK = "srv02_flex/sine"
@@ -240,29 +245,46 @@ def test_inverse_none_sends_the_desired_output():
     assert not np.allclose(run.u[0, :, 0], run.signals["u_d"][0, :, 0])
 
 
-def test_tip_recorder_logs_the_samples_the_policy_sees():
-    from ilc_mj.bench.flex import run_variant
+def test_every_run_records_the_tip_deflection_the_policy_sees():
+    spec = load_task(TASK, horizon_steps=300)
+    run = run_controller(spec, "adaptive_dz", 2)
+    assert run.signals[TIP_SIGNAL].shape == run.signals["p"].shape == (2, 300, 1)
+    assert np.array_equal(run.signals[TIP_SIGNAL], run.signals["p"])  # sample t_k, bitwise
+    assert np.max(np.abs(run.signals[TIP_SIGNAL])) > 0
+    # a law that does not know p (the rigid-arm PD law) gets it recorded all the same
+    assert run_controller(spec, "pd", 1).signals[TIP_SIGNAL].shape == (1, 300, 1)
 
-    run = run_variant("adaptive_dz", 2, load_task(TASK, horizon_steps=300))
-    assert run.signals["tip"].shape == run.signals["p"].shape == (2, 300, 1)
-    assert np.array_equal(run.signals["tip"], run.signals["p"])
-    assert np.max(np.abs(run.signals["tip"])) > 0
+
+def test_report_flexible_arm_section_from_saved_runs(tmp_path):
+    with_inverse = report.FLEX_WITH
+    jobs = plan([TASK], [with_inverse, report.FLEX_WITHOUT, "pd"], 2, {"horizon_steps": 300})
+    assert execute(jobs, tmp_path, workers=1).exit_code == 0
+    text = report.build(tmp_path).read_text()
+    section = text[text.index("## Flexible arm") :]
+    table = [line for line in section.splitlines() if line.startswith("| ")]
+    assert any("RMS s [rad/s] trial 1 → K" in line for line in table), table
+    rows = {line.split("|")[1].strip(): line for line in table}
+    assert f"{with_inverse} (flexible)" in rows and "pd (pd)" in rows
+    saved = {r.controller: r for _, r, _ in finished_runs(tmp_path)}
+    peak = np.abs(saved["pd"].signals[TIP_SIGNAL]).max() * 1e3
+    assert f"{peak:.3g} /" in rows["pd (pd)"], rows["pd (pd)"]  # max |p| in mm, from the saved run
+    assert f"RMS s, trial 1 / trial 2 ({with_inverse})" in section
+    for fig in report.FLEX_FIGURES:
+        assert f"](figures/{fig.stem}.png)" in section, fig
+        assert (tmp_path / "figures" / f"{fig.stem}.png").is_file(), fig
+    assert (tmp_path / "figures" / "srv02_flex_sine_tip_deflection.png").is_file()
 
 
 # --- the issue's claims on the full task (slow) ------------------------------------------
 
 
-def _run(name: str):
-    from ilc_mj.bench.flex import run_variant
-
-    return run_variant(name)
-
-
 @pytest.fixture(scope="module")
-def flex_runs():
+def flex_runs(tmp_path_factory):
     names = ("adaptive_dz", "adaptive_nodz")
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        runs = dict(zip(names, pool.map(_run, names), strict=True))
+    out = tmp_path_factory.mktemp("flex")
+    execute(plan([TASK], list(names)), out, workers=2, figures=False)
+    runs = {r.controller: r for _, r, _ in finished_runs(out)}
+    assert set(runs) == set(names), f"{TASK}: finished runs {sorted(runs)}"
     for name, run in runs.items():
         assert run.status == "complete", f"{TASK} · {name}: {run.message}"
         assert run.iterations == 10, f"{TASK} · {name}: {run.iterations} trials"
@@ -308,7 +330,7 @@ def test_converges_by_the_pinned_iteration(flex_runs, name):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["adaptive_dz", "adaptive_nodz"])
 def test_tip_deflection_stays_bounded(flex_runs, name):
-    tip = np.abs(flex_runs[name].signals["tip"][..., 0]).max(axis=1) * 1e3  # mm per trial
+    tip = np.abs(flex_runs[name].signals[TIP_SIGNAL][..., 0]).max(axis=1) * 1e3  # mm per trial
     assert tip.max() <= MAX_TIP_MM, f"{TASK} · {name}: max |p| per trial [mm] {tip.round(3)}"
     # no trial-to-trial growth at the end (the learning does not excite the link)
     assert tip[9] <= 1.1 * tip[4], f"{TASK} · {name}: max |p| grows: {tip.round(3)}"

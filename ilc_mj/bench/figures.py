@@ -9,8 +9,13 @@ Trials are numbered from 1 as in the thesis; a negative number counts from the e
 
     plot_tracking(run, (1, 2, -1), "fig.png")   # y_d and y at trials 1, 2 and last
     plot_error(run, (1, 2, -1), "err.png")      # e(t) at those trials
-    plot_signal(run, "s", (1, 2, -1), "s.png")  # a controller signal (sliding variable s)
+    plot_signal(run, "s", (1, 2, -1), "s.png")  # a recorded signal (sliding variable s)
     plot_convergence([run_a, run_b], "c.png")   # max |e| per iteration, log y, one line each
+    plot_signal_peaks([run_a, run_b], "tip_deflection", "p.png", scale=1e3, unit="mm")
+                                                # max |signal| per iteration, one line each
+
+The thesis figures of the report are these plots of chosen runs and trials, with a
+``title`` naming the figure.
 """
 
 from __future__ import annotations
@@ -73,8 +78,8 @@ def _finish(fig: Figure, path: str | Path | None) -> Figure:
     return fig
 
 
-def _title(run: Run, what: str) -> str:
-    return f"{run.task} · {run.controller} ({run.law}): {what}"
+def _title(run: Run, what: str, title: str = "") -> str:
+    return title or f"{run.task} · {run.controller} ({run.law}): {what}"
 
 
 def _channel_plot(
@@ -87,6 +92,7 @@ def _channel_plot(
     scale: np.ndarray,
     units: Sequence[str],
     path,
+    title: str = "",
 ) -> Figure:
     chosen = resolve_trials(run, trials)
     n = len(names)
@@ -105,26 +111,31 @@ def _channel_plot(
             )
         ax.set_ylabel(f"{names[c]} [{units[c]}]" if units[c] else names[c])
         ax.grid(True, alpha=0.3)
-    axes[0].set_title(_title(run, what), fontsize=9)
+    axes[0].set_title(_title(run, what, title), fontsize=9)
     axes[0].legend(fontsize=7, loc="best", ncol=min(4, len(chosen) + 1))
     axes[-1].set_xlabel("time [s]")
     return _finish(fig, path)
 
 
-def plot_tracking(run: Run, trials: Sequence[int] = (1, 2, -1), path: str | Path | None = None) -> Figure:
+def plot_tracking(
+    run: Run, trials: Sequence[int] = (1, 2, -1), path: str | Path | None = None, title: str = ""
+) -> Figure:
     """Plots y_d (dashed) and y at the given trials, one panel per output channel."""
     scale = run.display_scale()
     units = run.display_units()
-    return _channel_plot(run, {"data": run.y}, trials, "tracking", run.y_d, run.outputs, scale, units, path)
+    return _channel_plot(
+        run, {"data": run.y}, trials, "tracking", run.y_d, run.outputs, scale, units, path, title
+    )
 
 
-def plot_error(run: Run, trials: Sequence[int] = (1, 2, -1), path: str | Path | None = None) -> Figure:
+def plot_error(
+    run: Run, trials: Sequence[int] = (1, 2, -1), path: str | Path | None = None, title: str = ""
+) -> Figure:
     """Plots e = y_d − y over time at the given trials, one panel per output channel."""
     scale = run.display_scale()
     units = run.display_units()
-    return _channel_plot(
-        run, {"data": run.e}, trials, "tracking error e = y_d − y", None, run.outputs, scale, units, path
-    )
+    what = "tracking error e = y_d − y"
+    return _channel_plot(run, {"data": run.e}, trials, what, None, run.outputs, scale, units, path, title)
 
 
 def plot_input(run: Run, trials: Sequence[int] = (1, 2, -1), path: str | Path | None = None) -> Figure:
@@ -136,9 +147,10 @@ def plot_input(run: Run, trials: Sequence[int] = (1, 2, -1), path: str | Path | 
 
 
 def plot_signal(
-    run: Run, name: str, trials: Sequence[int] = (1, 2, -1), path: str | Path | None = None
+    run: Run, name: str, trials: Sequence[int] = (1, 2, -1), path: str | Path | None = None, title: str = ""
 ) -> Figure:
-    """Plots a controller signal (``run.signals[name]``, e.g. the sliding variable ``s``)."""
+    """Plots a recorded signal (``run.signals[name]``: the controller's, e.g. the sliding
+    variable ``s``, or a sensor the plant records, e.g. ``tip_deflection``)."""
     if name not in run.signals:
         raise KeyError(
             f"{run.task} · {run.controller}: no signal {name!r} (has: {', '.join(run.signals) or 'none'})"
@@ -147,7 +159,7 @@ def plot_signal(
     width = data.shape[-1]
     labels = [name] if width == 1 else [f"{name}[{c}]" for c in range(width)]
     return _channel_plot(
-        run, {"data": data}, trials, f"signal {name}", None, labels, np.ones(width), [""] * width, path
+        run, {"data": data}, trials, f"signal {name}", None, labels, np.ones(width), [""] * width, path, title
     )
 
 
@@ -208,6 +220,44 @@ def plot_convergence(
             title or (runs[0].task if len({r.task for r in runs}) == 1 else "max |e| per iteration"),
             fontsize=9,
         )
+        ax.legend(fontsize=7, loc="best")
+    return _finish(fig, path)
+
+
+def plot_signal_peaks(
+    runs: Sequence[Run],
+    name: str,
+    path: str | Path | None = None,
+    scale: float = 1.0,
+    unit: str = "",
+    title: str = "",
+) -> Figure:
+    """Plots max |signal| per iteration (over time and channels, times ``scale``, in ``unit``),
+    one line per run that records ``name``."""
+    fig = _new_figure(1, row_height=3.0)
+    ax = fig.subplots()
+    drawn = 0
+    for j, run in enumerate(runs):
+        data = run.signals.get(name)
+        if data is None or not data.shape[0]:
+            continue
+        peaks = np.abs(data).reshape(data.shape[0], -1).max(axis=1) * scale
+        ax.plot(
+            np.arange(1, len(peaks) + 1),
+            peaks,
+            marker="o",
+            ms=3,
+            lw=1.2,
+            color=VARIANT_COLOURS[j % len(VARIANT_COLOURS)],
+            label=run.controller if len({r.task for r in runs}) == 1 else f"{run.task} · {run.controller}",
+        )
+        drawn += 1
+    ax.set_xlabel("iteration")
+    ax.set_ylabel(f"max |{name}| [{unit}]" if unit else f"max |{name}|")
+    ax.grid(True, alpha=0.3)
+    ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.set_title(title or f"max |{name}| per iteration", fontsize=9)
+    if drawn:
         ax.legend(fontsize=7, loc="best")
     return _finish(fig, path)
 

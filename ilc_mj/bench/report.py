@@ -8,7 +8,11 @@ each group is one markdown table: the thesis' reported numbers (the controller's
 trial 1 and at the last trial, final RMS e and max |u|, whether the task file's
 ``[expect]`` holds. Below each table: max |e| per iteration (log scale, one line per
 variant) per task, and the per-run figures (tracking at trials 1, 2 and last, error,
-input, controller signals).
+input, recorded signals).
+
+The section that holds the flexible-arm runs (``FLEX_TASK``, thesis §3.4.2) also gets their
+comparison table (RMS e, RMS s and the recorded tip deflection p per variant) and Figs
+3.19–3.23 and max |p| per iteration, drawn from the saved runs (:data:`FLEX_FIGURES`).
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,12 +28,42 @@ import numpy as np
 
 from ilc_mj.bench import figures as figs
 from ilc_mj.bench.layout import FIGURES, FINISHED, REPORT, finished_runs, read_summary
+from ilc_mj.plants.srv02_flex import TIP_SIGNAL
 from ilc_mj.run import metrics
 from ilc_mj.run.results import Run, atomic_write
 
 OTHER = "Other runs"
 #: the most lines a convergence figure gets before it is split per task
 MAX_VARIANTS = 8
+
+
+@dataclass(frozen=True)
+class ThesisFigure:
+    """A thesis figure redrawn from one saved run at trials 1 and last; ``kind`` is
+    ``tracking``, ``error`` or ``signal:<name>`` (a recorded signal)."""
+
+    number: str
+    controller: str
+    kind: str
+    caption: str
+
+    @property
+    def stem(self) -> str:
+        """Returns the figure's file stem (``fig_3_19``)."""
+        return "fig_" + self.number.replace(".", "_")
+
+
+#: the flexible-arm task (thesis §3.4.2) and its variants with the smooth dead-zone inverse
+#: and without it
+FLEX_TASK = "srv02_flex/sine"
+FLEX_WITH, FLEX_WITHOUT = "adaptive_dz", "adaptive_nodz"
+FLEX_FIGURES = (
+    ThesisFigure("3.19", FLEX_WITH, "signal:s", "sliding variable s, with the smooth dead-zone inverse"),
+    ThesisFigure("3.20", FLEX_WITH, "tracking", "θ_d and θ, with the inverse"),
+    ThesisFigure("3.21", FLEX_WITH, "error", "tracking error e, with the inverse"),
+    ThesisFigure("3.22", FLEX_WITHOUT, "tracking", "θ_d and θ, without the inverse"),
+    ThesisFigure("3.23", FLEX_WITHOUT, "error", "tracking error e, without the inverse"),
+)
 
 
 def _table_key(name: str) -> tuple:
@@ -183,6 +218,9 @@ def build(
             group = groups[name]
             header, rows = table_rows(group)
             lines += ["", f"## {name}", ""] + md_table(header, rows)
+            flex = [r for _, r in group if r is not None and r.iterations and r.task == FLEX_TASK]
+            if flex:
+                lines += flexible_arm(flex, directory, fig_dir if figures else None)
             if figures:
                 lines += _group_figures(name, group, directory, fig_dir, run_figures)
     incomplete = [e for e in entries if e["status"] not in FINISHED]
@@ -273,4 +311,97 @@ def _group_figures(
             "",
             _image(fig_dir / f"{stem}_tracking.png", root, f"{entry['task']} {entry['controller']} tracking"),
         ]
+    return lines
+
+
+def _rms_signal(run: Run, name: str) -> np.ndarray | None:
+    """Returns RMS over time and channels of a recorded signal per trial, (K,), or None."""
+    data = run.signals.get(name)
+    if data is None or data.shape[0] != run.iterations:
+        return None
+    return np.sqrt(np.mean(np.square(data).reshape(data.shape[0], -1), axis=1))
+
+
+def flexible_arm_rows(runs: Sequence[Run]) -> tuple[list[str], list[list[str]]]:
+    """Returns (header, rows) of the flexible-arm comparison: per variant RMS e at trials 1
+    and K, RMS s (rad/s) at trials 1 and K with their ratio, and max |p| (mm) over the run
+    and in trial K, p being the tip deflection the plant records."""
+    header = [
+        "controller",
+        "K",
+        "RMS e trial 1 → K",
+        "RMS s [rad/s] trial 1 → K",
+        "max \\|p\\| [mm] run / trial K",
+    ]
+    rows = []
+    for run in runs:
+        scale = run.display_scale()
+        rms_e = f"{_channels(run, run.rms_error[0] * scale)} → {_channels(run, run.rms_error[-1] * scale)}"
+        s = _rms_signal(run, "s")
+        if s is None:
+            rms_s = "—"
+        else:
+            rms_s = f"{_fmt(s[0])} → {_fmt(s[-1])}" + (f" (×{_fmt(s[0] / s[-1], 3)})" if s[-1] > 0 else "")
+        tip = run.signals.get(TIP_SIGNAL)
+        if tip is not None and tip.shape[0] == run.iterations:
+            peaks = metrics.max_abs(tip).max(axis=1) * 1e3
+            p = f"{_fmt(float(peaks.max()), 3)} / {_fmt(float(peaks[-1]), 3)}"
+        else:
+            p = "—"
+        rows.append([f"{run.controller} ({run.law})", str(run.iterations), rms_e, rms_s, p])
+    return header, rows
+
+
+def flexible_arm(runs: Sequence[Run], root: Path, fig_dir: Path | None) -> list[str]:
+    """Returns the flexible-arm block of a report section: the comparison table, the two
+    ratios of the thesis' claims and, with ``fig_dir``, Figs 3.19–3.23 (trials 1 and last)
+    and max |p| per iteration, drawn there from ``runs`` (those of FLEX_TASK)."""
+    first, last = FLEX_FIGURES[0].number, FLEX_FIGURES[-1].number
+    lines = ["", f"### {FLEX_TASK}: dead-zone inverse, tip deflection, thesis Figs {first}–{last}", ""]
+    header, rows = flexible_arm_rows(runs)
+    lines += md_table(header, rows)
+    by_name = {r.controller: r for r in runs}
+    with_inv, without = by_name.get(FLEX_WITH), by_name.get(FLEX_WITHOUT)
+    notes = []
+    s = None if with_inv is None else _rms_signal(with_inv, "s")
+    if s is not None and s[-1] > 0:
+        notes.append(f"RMS s, trial 1 / trial {with_inv.iterations} ({FLEX_WITH}): ×{_fmt(s[0] / s[-1], 3)}")
+    if with_inv is not None and without is not None and with_inv.rms_error[-1, 0] > 0:
+        ratio = without.rms_error[-1, 0] / with_inv.rms_error[-1, 0]
+        notes.append(
+            f"RMS e at the last trial, without / with the inverse ({FLEX_WITHOUT}, trial "
+            f"{without.iterations} / {FLEX_WITH}, trial {with_inv.iterations}): ×{_fmt(ratio, 3)}"
+        )
+    if notes:
+        lines += [""] + [f"- {n}" for n in notes]
+    if fig_dir is None:
+        return lines
+    for fig in FLEX_FIGURES:
+        run = by_name.get(fig.controller)
+        signal = fig.kind.removeprefix("signal:") if fig.kind.startswith("signal:") else None
+        if run is None or (signal is not None and signal not in run.signals):
+            continue
+        trials = (1, -1)
+        title = f"Fig {fig.number} (thesis): {fig.caption} — {run.controller}, trials 1 and {run.iterations}"
+        path = fig_dir / f"{fig.stem}.png"
+        if signal is not None:
+            figs.plot_signal(run, signal, trials, path, title=title)
+        elif fig.kind == "tracking":
+            figs.plot_tracking(run, trials, path, title=title)
+        else:
+            figs.plot_error(run, trials, path, title=title)
+        lines += ["", f"*Fig {fig.number}*: {fig.caption} ({run.controller}, trials 1 and {run.iterations})"]
+        lines += ["", _image(path, root, f"Fig {fig.number}")]
+    if any(TIP_SIGNAL in r.signals for r in runs):
+        path = fig_dir / f"{slug(FLEX_TASK)}_tip_deflection.png"
+        figs.plot_signal_peaks(
+            runs,
+            TIP_SIGNAL,
+            path,
+            scale=1e3,
+            unit="mm",
+            title=f"{FLEX_TASK}: tip deflection, max |p| per iteration",
+        )
+        lines += ["", "*Tip deflection*: max \\|p\\| per iteration, every variant", ""]
+        lines += [_image(path, root, f"{FLEX_TASK} tip deflection")]
     return lines

@@ -46,7 +46,7 @@ def flex_constants(spec: mujoco.MjSpec) -> dict[str, float]:
     for name in _CONSTANTS:
         numeric = spec.numeric(name)
         if numeric is None or len(numeric.data) != 1:
-            raise KeyError(f"{spec.modelfiledir or 'spec'}: <custom> lacks a scalar numeric {name}")
+            raise KeyError(f"model {spec.modelname!r}: <custom> lacks a scalar numeric {name}")
         values[name] = float(numeric.data[0])
     return values
 

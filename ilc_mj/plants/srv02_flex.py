@@ -23,9 +23,10 @@ OUTPUTS = ("servo_angle",)  # rad, hub
 ANGULAR_OUTPUTS = frozenset(OUTPUTS)
 ACTUATORS = ("servo_voltage",)  # V, ±10 V
 BODIES = ("hub", "clamp", "tip_mass")
+TIP_SIGNAL = "tip_deflection"  # the recorded signal of p (m)
 #: extra signals every run of this plant records, {signal: (sensor, component)}: the tip
 #: deflection p (m), the samples t_0 … t_{N−1} the policy sees (``ilc_mj.env.recorders``)
-RECORDED_SENSORS = {"tip_deflection": ("tip_deflection", 1)}
+RECORDED_SENSORS = {TIP_SIGNAL: ("tip_deflection", 1)}
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,10 @@
 
 :func:`run_trials` works with any dm_control environment and any policy
 (``policy(time_step) -> action``): it records the action of every step, and y_d, y, e
-when the observation has them (keys ``reference``, ``output``, ``error`` by default).
+when the observation has them (keys ``reference``, ``output``, ``error`` by default), the
+policy's signals (``signal_names()`` / ``last_signals``) and those of a ``recorder``
+(:class:`~ilc_mj.env.recorders.SensorRecorder`: sensors the plant declares), all in
+``run.signals``.
 A policy with ``end_trial()`` (every :class:`~ilc_mj.control.policies.base.ILCPolicy`) learns
 from the finished trial before the next reset.
 
@@ -23,6 +26,7 @@ from dm_control.rl import control
 
 from ilc_mj.control.registry import make_policy
 from ilc_mj.env import make
+from ilc_mj.env.recorders import make_recorder
 from ilc_mj.run.results import Run
 
 
@@ -31,14 +35,21 @@ def _as_vector(x) -> np.ndarray:
 
 
 def _trial(
-    env, policy, horizon: int, keys: tuple[str, str, str], limit: float, signal_names: tuple[str, ...]
+    env,
+    policy,
+    horizon: int,
+    keys: tuple[str, str, str],
+    limit: float,
+    policy_signals: tuple[str, ...],
+    recorder=None,
 ):
     ref_key, out_key, err_key = keys
     time_step = env.reset()
     obs = time_step.observation
     has_out, has_ref, has_err = out_key in obs, ref_key in obs, err_key in obs
     rows: dict[str, list] = {"y_d": [], "y": [], "e": [], "u": [], "t": []}
-    signals: dict[str, list] = {name: [] for name in signal_names}
+    signals: dict[str, list] = {name: [] for name in policy_signals}
+    recorded = [signals.setdefault(name, []) for name in recorder.names] if recorder is not None else []
     dt = env.control_timestep()
     # The per-step loop only collects references to the observation's arrays (fresh
     # every step); conversion and the divergence check happen once per trial.
@@ -53,11 +64,14 @@ def _trial(
             if has_err:
                 rows["e"].append(obs[err_key])
         rows["t"].append(obs["time"][0] if "time" in obs else k * dt)
+        if recorded:  # the state the policy sees at t_k
+            for column, value in zip(recorded, recorder.sample(), strict=True):
+                column.append(value)
         action = policy(time_step)
         rows["u"].append(action)
-        if signal_names:
+        if policy_signals:
             last = policy.last_signals
-            for name in signal_names:
+            for name in policy_signals:
                 signals[name].append(last[name])
         time_step = env.step(action)
     out = {key: np.asarray(v, dtype=float).reshape(len(v), -1) for key, v in rows.items() if key != "t" and v}
@@ -94,17 +108,24 @@ def run_trials(
     keys: tuple[str, str, str] = ("reference", "output", "error"),
     divergence_limit: float = 1e6,
     on_trial: Callable[[Run], None] | None = None,
+    recorder=None,
 ) -> Run:
     """Runs ``iterations`` trials and returns the :class:`Run`.
 
     ``horizon`` (control steps per trial) defaults to the policy's. ``on_trial`` is
     called with the run so far after every finished trial (progress, live tables).
+    ``recorder`` (``names``, ``sample()``) adds its signals to the policy's.
     """
     if horizon is None:
         horizon = getattr(policy, "horizon", None)
         if horizon is None:
             raise ValueError("run_trials: give horizon= for a policy without one")
-    signal_names = tuple(getattr(policy, "signal_names", lambda: ())())
+    policy_signals = tuple(getattr(policy, "signal_names", lambda: ())())
+    extra = tuple(recorder.names) if recorder is not None else ()
+    clash = sorted(set(policy_signals) & set(extra))
+    if clash:
+        raise ValueError(f"run_trials: the policy and the recorder both record {', '.join(clash)}")
+    signal_names = policy_signals + extra
     per_trial: list[dict[str, np.ndarray]] = []
     per_signal: list[dict[str, np.ndarray]] = []
     status, message = "complete", ""
@@ -145,7 +166,7 @@ def run_trials(
 
     for i in range(1, iterations + 1):
         try:
-            rows, signals = _trial(env, policy, horizon, keys, divergence_limit, signal_names)
+            rows, signals = _trial(env, policy, horizon, keys, divergence_limit, policy_signals, recorder)
         except (control.PhysicsError, FloatingPointError) as err:
             status, message = "diverged", f"trial {i} diverged: {err}"
             break
@@ -169,7 +190,8 @@ def run_controller(
     on_trial: Callable[[Run], None] | None = None,
     env=None,
 ) -> Run:
-    """Runs the task's configured controller ``controller`` (a ``[controllers.*]`` name)."""
+    """Runs the task's configured controller ``controller`` (a ``[controllers.*]`` name),
+    recording the sensors the task's plant declares (:func:`ilc_mj.env.recorders.make_recorder`)."""
     ctrl = spec.controllers[controller]
     env = env if env is not None else make(spec)
     policy = make_policy(ctrl, env)
@@ -186,6 +208,7 @@ def run_controller(
         actuators=tuple(env.physics.named.data.ctrl.axes.row.names),
         angular=spec.angular,
         on_trial=on_trial,
+        recorder=make_recorder(spec, env.physics),
     )
     run.gains = dataclasses.asdict(ctrl.gains)
     return run
