@@ -20,7 +20,8 @@ Top-level keys (see any file in ``tasks/`` for a worked example):
                      channels left out hold 0
 ``[open_loop]``      one trajectory per actuator: the input ``ilc-mj run`` applies
                      without a controller (zero if left out)
-``[deadzone]``       the actuator dead-zone of SPEC §3 (``enabled = false`` switches it off)
+``[deadzone]``       the actuator dead-zone of eq. 3.61 (docs/conventions.md §3; ``enabled = false``
+                     switches it off)
 ``[[disturbances]]`` repetitive disturbances (types in :class:`DisturbanceSpec`)
 ``[controllers.<name>]`` ``law`` + gains; ``iterations``; ``tolerance``; ``table`` (the
                      thesis table the controller's row belongs to); ``baseline = true``

@@ -5,7 +5,7 @@ import ilc_mj
 from ilc_mj.control.laws.deadzone import deadzone_inverse, smooth_inverse, smooth_weights
 from ilc_mj.env.deadzone import deadzone
 
-BENCH = dict(b_r=0.28, b_l=-0.10, m_r=1.0, m_l=0.85)  # SPEC §3 benchmark default
+BENCH = dict(b_r=0.28, b_l=-0.10, m_r=1.0, m_l=0.85)  # benchmark dead-zone, docs/conventions.md §8
 
 
 def test_deadzone_branches():

@@ -32,11 +32,12 @@ from ilc_mj.plants.srv02_flex import TIP_SIGNAL
 from ilc_mj.run.runner import run_controller
 
 TASK = "srv02_flex/sine"
-# Targets of the issue (SPEC §7, Figs 3.19–3.23), not thesis numbers: the thesis gives none.
+# Our targets for Figs 3.19–3.23, not thesis numbers: the thesis gives none
+# (docs/thesis_notes.md, "Figs 3.19–3.23").
 MIN_RMS_S_DROP = 5.0  # RMS s, trial 1 / trial 10, with the inverse
 MIN_WITH_WITHOUT_RATIO = 2.0  # RMS e at trial 10, without / with the inverse
 MAX_TIP_MM = 5.0  # |p| bound over all trials (link length 435 mm)
-XI = (1.0, 0.28, 0.85, 0.85 * -0.10)  # the benchmark dead-zone as ξ (SPEC §3 signs)
+XI = (1.0, 0.28, 0.85, 0.85 * -0.10)  # the benchmark dead-zone as ξ (docs/conventions.md §3)
 
 
 # --- pure laws ---------------------------------------------------------------------------

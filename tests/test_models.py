@@ -1,7 +1,9 @@
 """Physics tests of the MJCF plants in models/ (one claim per test; mujoco + numpy + scipy).
 
 Every number a test compares against is either derived here from the published constants
-(Quanser SRV02 and QDrone data, thesis Table 3.1) or is the literal target of SPEC §2.
+(Quanser SRV02 and QDrone data, thesis Table 3.1) or is a target listed in
+models/README.md (Quanser's first-order speed model K = 1.53 rad/(V·s), τ = 27.2 ms with the bar;
+the Euler–Bernoulli beam with tip mass, 1.898 / 16.33 Hz).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ MODELS = ROOT / "models"
 MODEL_NAMES = ("srv02_rigid", "srv02_flex", "qdrone", "gimbal")
 CONTROL_PERIOD = {"srv02_rigid": 0.002, "srv02_flex": 0.002, "qdrone": 0.01, "gimbal": 0.01}
 
-# Quanser SRV02, high gear (SPEC 2.1).
+# Quanser SRV02, high gear (models/README.md, "SRV02").
 RM, KT, KM, KG, ETA_G, ETA_M = 2.6, 7.68e-3, 7.68e-3, 70.0, 0.90, 0.69
 JM, JTACH, JGEARS, BEQ = 3.90e-7, 7.06e-8, 5.28e-5, 0.015
 J_BAR, J_CLAMP = 1.993e-4, 2e-4
@@ -34,7 +36,7 @@ J_EQ = ETA_G * KG**2 * (JM + JTACH) + JGEARS
 RHO, LENGTH, EI, TIP_MASS = 0.1354, 0.435, 0.181, 0.0324
 BEAM_HZ = (1.898, 16.33)
 
-# QDrone (SPEC 2.3).
+# Quanser QDrone, first generation (models/README.md, "QDrone").
 QD_MASS, QD_INERTIA, GRAVITY = 1.121, (1.0e-2, 8.2e-3, 1.48e-2), 9.81
 ROTOR_XY = {1: (-0.0879, -0.1068), 2: (0.0879, -0.1068), 3: (-0.0879, 0.1068), 4: (0.0879, 0.1068)}
 # Spin seen from above, as documented in models/README.md. A rotor spinning CW pushes the

@@ -266,7 +266,7 @@ def _header(summary: dict[str, Any], directory: Path) -> list[str]:
         "Thesis columns come from each controller's `[thesis]` table in its task "
         "file; ours are measured on the full nonlinear MuJoCo model. max \\|e\\| is "
         "per output channel (° for angles, m otherwise); *converged at* is the first "
-        "trial whose max \\|e\\| is within the tolerance and stays so (SPEC §6); "
+        "trial whose max \\|e\\| is within the tolerance and stays so (`docs/conventions.md` §6); "
         "*expect* checks the task file's `[expect]` (converged within N iterations).",
     ]
     if (directory / "recording.rrd").is_file():

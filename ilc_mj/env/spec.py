@@ -13,7 +13,9 @@ from ilc_mj.schema import bounds
 
 @dataclass(frozen=True)
 class DeadZoneSpec:
-    """SPEC §3 dead-zone DZ(v) on the named actuators (b_l ≤ 0 ≤ b_r, slopes > 0)."""
+    """The actuator dead-zone DZ(v) of eq. 3.61 on the named actuators (b_l ≤ 0 ≤ b_r, slopes
+    > 0); the field defaults are the benchmark's measured SRV02 breakpoints
+    (docs/conventions.md §3, §8)."""
 
     actuators: tuple[str, ...]
     b_r: float = field(default=0.28, metadata=bounds(lo=0.0, doc="right breakpoint (V)"))

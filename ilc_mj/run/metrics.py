@@ -1,4 +1,5 @@
-"""Per-trial metrics and the converged-at iteration (SPEC §6). Arrays are (trial, time, channel)."""
+"""Per-trial metrics and the converged-at iteration (docs/conventions.md §6). Arrays are
+(trial, time, channel)."""
 
 from __future__ import annotations
 

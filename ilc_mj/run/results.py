@@ -2,7 +2,7 @@
 
 A run is K trials of one controller on one task. Arrays are (trial, time, channel):
 ``y_d``, ``y``, ``e`` (K, N, n_outputs), ``u`` (K, N, n_actions), each controller
-signal (K, N, c); ``t`` is (N,) — sample k at t_k = k·Δ (see ``ilc_mj.tracking``).
+signal (K, N, c); ``t`` is (N,) — sample k at t_k = k·Δ (see ``ilc_mj.env.tracking``).
 
 On disk a run is ``<stem>.json`` (summary: identity, metrics, status; readable and
 diffable) beside ``<stem>.npz`` (compressed arrays). Both are written atomically
@@ -119,7 +119,7 @@ class Run:
 
     @property
     def converged_at(self) -> int | None:
-        """Returns the converged-at iteration (SPEC §6) or None."""
+        """Returns the converged-at iteration (docs/conventions.md §6) or None."""
         if self.tolerance is None or self.status == "diverged":
             return None
         return metrics.converged_at(self.max_error, self.tolerance)
@@ -129,8 +129,8 @@ class Run:
         return np.where(np.asarray(self.angular, dtype=bool), 180.0 / np.pi, 1.0)
 
     def display_units(self) -> list[str]:
-        """Returns each output's display unit: ``deg`` for angles, else ``m`` (SPEC §2:
-        every other tracked output is a position in SI units)."""
+        """Returns each output's display unit: ``deg`` for angles, else ``m``
+        (docs/conventions.md §4: every other tracked output is a position, in m)."""
         return ["deg" if a else "m" for a in self.angular]
 
     def summary(self) -> dict[str, Any]:

@@ -2,8 +2,8 @@
   <!-- Quanser QDrone (first generation), the contents of body "qdrone" (body frame:
        x forward, y left, z up, origin at the centre of mass). Included inside
        <body name="qdrone" childclass="qdrone"> by qdrone.xml (free joint) and gimbal.xml
-       (roll hinge). Sources: Quanser QDrone parametrisation documents (SPEC 2.3); see
-       models/README.md.
+       (roll hinge). Sources: Quanser QDrone (first generation) parametrisation
+       documents; each value with its source in models/README.md.
        mass 1.121 kg with battery; Ixx, Iyy, Izz = 1.0e-2, 8.2e-3, 1.48e-2 kg m^2 (the
        thesis' Iz = 0.002 is not used). Inertia is explicit; every geom is massless. -->
   <inertial pos="0 0 0" mass="1.121" diaginertia="1.0e-2 8.2e-3 1.48e-2"/>

@@ -27,9 +27,10 @@ def sliding_ilc_update(
     """Memory update of the hierarchical ILC, pointwise in time, one parameter per channel.
 
     H_{i+1} = Proj(Q[H_i + ρ·β·L·s_i(· + lead)]) (eqs. 4.13–4.14) and
-    Θ̂_{i+1} = Proj(Q[Θ̂_i + ρ·β·Γ·Y·s_i(· + lead)]) (eqs. 4.26–4.27 with the SPEC's "≥" in
-    the first case; Γ = 0: no parameter learning). ``lead`` (samples), the zero-phase
-    low-pass Q (:func:`ilc_mj.control.laws.classic.zero_phase_lowpass`) and the learning-rate ratio ρ are our
+    Θ̂_{i+1} = Proj(Q[Θ̂_i + ρ·β·Γ·Y·s_i(· + lead)]) (eqs. 4.26–4.27, the first case
+    of 4.27 read with "≥" as in eq. 2.44: docs/thesis_notes.md; Γ = 0: no parameter
+    learning). ``lead`` (samples), the zero-phase low-pass Q
+    (:func:`ilc_mj.control.laws.classic.zero_phase_lowpass`) and the learning-rate ratio ρ are our
     additions, where the thesis leaves the filter open: its continuous-time proof has H
     act at once, but here H reaches the position through the attitude loop and the 40 ms
     rotor lag, and the plain law (lead 0, Q off, ρ = 1) grows the error from iteration 3

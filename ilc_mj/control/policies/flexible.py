@@ -10,7 +10,7 @@ e = θ_d − θ (observation ``error``), so e_th = −e. Everything here is conv
 * eq. 3.74, read as θ̇_r = θ̇_d − λ·e_th = θ̇_d + λ·e, θ̈_r = θ̈_d + λ·ė (the reference
   velocity of Slotine–Li). The printed θ̇_r = λ·e_i drops θ̇_d (s would not vanish on the
   reference, where θ̇ = θ̇_d ≠ 0) and its sign makes s = 0 mean ė_th = +λe_th (unstable):
-  a typo, like those SPEC resolves elsewhere.
+  a typo (docs/thesis_notes.md, "Eq. 3.74").
 * eq. 3.76, s = θ̇ − θ̇_r = −(ė + λe): the thesis' s (positive when the hub runs ahead).
   The recorded signal ``s`` is this s.
 
@@ -25,14 +25,14 @@ Where the thesis is open (documented choices, also in ``tasks/srv02_flex/sine.to
   the ε-branch of eq. 3.82 keeps them.
 * ṗ_r. Eq. 3.75, Y_p(p̈_r, ṗ_r, p)·Θ̂ = α·tanh(ṗ − ṗ_r) + ŵ_p, is a first-order ODE for
   ṗ_r; it is integrated with the control step (explicit Euler), ṗ_r(0) = ṗ(0) as the
-  thesis says, so r(0) = 0. p is the tip deflection (m) of ``ilc_mj.srv02_flex``.
+  thesis says, so r(0) = 0. p is the tip deflection (m) of ``ilc_mj.plants.srv02_flex``.
 * Θ̂ (eq. 3.82) is a vector adapted within a trial (explicit Euler with the control step)
   and carried across trials (eq. 3.83, Θ̂₁(0) = δ); ŵ_θ, ŵ_p are time functions (N,)
   learned between trials (eqs. 3.80–3.81, gain ``phi``: the text's ξ, Table 3.1's φ).
-* Dead-zone parameters ξ̂ = [m̂_r, m̂_r b̂_r, m̂_l, m̂_l b̂_l] (eq. 3.71) in the SPEC §3
-  convention b_l ≤ 0 ≤ b_r, so the true m_l b_l ≤ 0. Adapted by eq. 3.73,
-  ξ̂̇ = −Γ ψ̄ s with ψ̄ of eq. 3.72, explicit Euler, projected onto a box with m̂ > 0,
-  m̂_r b̂_r ≥ 0 ≥ m̂_l b̂_l, and carried across trials like Θ̂. Γ is not in Table 3.1
+* Dead-zone parameters ξ̂ = [m̂_r, m̂_r b̂_r, m̂_l, m̂_l b̂_l] (eq. 3.71) in the dead-zone
+  convention of docs/conventions.md §3, b_l ≤ 0 ≤ b_r, so the true m_l b_l ≤ 0.
+  Adapted by eq. 3.73, ξ̂̇ = −Γ ψ̄ s with ψ̄ of eq. 3.72, explicit Euler, projected onto a
+  box with m̂ > 0, m̂_r b̂_r ≥ 0 ≥ m̂_l b̂_l, and carried across trials like Θ̂. Γ is not in Table 3.1
   (``gamma_dz``; the task uses 0.1, reasons in its TOML).
 * Q-filter. ``q_cutoff`` > 0 low-passes ŵ_θ, ŵ_p after every update (zero phase), the
   usual ILC robustness filter; 0 is the law as printed. Learning ŵ(t) from s(t) at the
@@ -79,7 +79,7 @@ class FlexibleGains:
     ``"none"`` (u_d sent as it is, Figs 3.22–3.23), ``"exact"`` (eq. 3.61 inverted with the
     true parameters ``oracle_*`` copied into the task file — a reference row only, it
     needs ``oracle = true``). ``gamma_dz``: Γ of eq. 3.73, which Table 3.1 does not list.
-    ``xi0``: initial ξ̂ (Table 3.1 magnitudes; m̂_l b̂_l negative in the SPEC sign).
+    ``xi0``: initial ξ̂ (Table 3.1 magnitudes; m̂_l b̂_l negative: docs/thesis_notes.md).
     ``m_min``/``m_max``/``mb_max``: the box ξ̂ is projected on; ``theta_bound``: Θ̂ ∈
     [0, bound]; ``w_bound``: |ŵ| ≤ bound (V); ``q_cutoff``: Q-filter (Hz, 0 = none);
     ``learning = false`` keeps the in-trial adaptation and drops ŵ's learning.

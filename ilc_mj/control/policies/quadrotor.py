@@ -1,6 +1,6 @@
 """Hierarchical adaptive ILC for the QDrone and the gimbal (thesis §4.2).
 
-Structure (SPEC §5). Every loop is the thesis' sliding-surface ILC, channel by channel:
+Structure (thesis §4.2). Every loop is the thesis' sliding-surface ILC, channel by channel:
 
     s = ė + α·e,   u = Θ̂·Y + β·(L + Γ·Y²)·s + H          (eqs. 4.5, 4.21, 4.28 / 4.35, 4.57, 4.64)
     H_{i+1} = Proj(H_i + β·L·s_i)                            (eqs. 4.13–4.14 / 4.49–4.50)
@@ -23,7 +23,7 @@ the same controller as a plain feedback baseline.
   exactly: with F' = R_z(−ψ)·F, θ_c = atan2(F'_x, F'_z), φ_c = atan2(−F'_y, √(F'_x² + F'_z²)),
   each clipped to ±``tilt_limit``. (Eq. 4.3 is the small-angle form: ẍ = g·θ, ÿ = −g·φ.)
 * **Attitude loop** (§4.2.1), channels roll, pitch, yaw: D = diag(I_x, I_y, I_z) (nominal
-  SPEC §2.3 values), Y = q̈_c + α·ė, Θ = the inertia. It tracks the position loop's φ_c, θ_c
+  Quanser values, models/README.md), Y = q̈_c + α·ė, Θ = the inertia. It tracks the position loop's φ_c, θ_c
   and the reference's ψ_d; the rates of φ_c, θ_c are taken as 0 (they are not available
   analytically, and differencing them would feed the position loop's noise-free but sharp
   changes straight into the torques) — the learning removes the repetitive lag this leaves.
@@ -69,7 +69,7 @@ class GimbalILCGains:
     rate ratio (:func:`sliding_ilc_update`); lead 0, cut-off 0 and ρ = 1 give the thesis'
     law.
 
-    Nominal model (the controller's own estimates, SPEC §2.3): ``mass`` (kg) sets the
+    Nominal model (the controller's own estimates): ``mass`` (kg) sets the
     collective thrust m̂·g the gimbal tasks hold; ``ixx``, ``iyy``, ``izz`` (kg·m²) are Θ̂₁.
     ``gamma_att`` is Γ of the parameter law (used only with ``parameter_learning``),
     ``theta_bound_att`` its projection bound (kg·m²).
