@@ -1,4 +1,4 @@
-"""Command line: ``ilc-mj list | run | bench | compare | report``.
+"""Command line: ``ilc-mj list | show | run | bench | compare | report``.
 
 ``main(argv) -> int`` never lets a user error escape as a traceback: an
 :class:`~ilc_mj.errors.IlcError` (bad task file, unknown name, bad override) prints one
@@ -33,7 +33,7 @@ from ilc_mj.bench.layout import (
 )
 from ilc_mj.bench.plan import Job, plan, quick_plan
 from ilc_mj.bench.rrlog import LiveRun
-from ilc_mj.config import controller_overrides, load_task, parse_set, task_names
+from ilc_mj.config import controller_overrides, describe_task, load_task, parse_set, task_names
 from ilc_mj.env import make
 from ilc_mj.errors import ConfigError, IlcError
 from ilc_mj.run.runner import run_controller
@@ -95,6 +95,12 @@ def _cmd_list(args) -> int:
     header = ("task", "plant", "horizon", "thesis", "controllers")
     for row in [header, *rows]:
         print("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
+    return 0
+
+
+def _cmd_show(args) -> int:
+    """``ilc-mj show TASK``: every controller, every resolved gain and where it came from."""
+    print(describe_task(load_task(args.task, **parse_set(args.set or []))))
     return 0
 
 
@@ -451,6 +457,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p_list = sub.add_parser("list", help="list the task catalogue")
     p_list.set_defaults(func=_cmd_list)
+
+    p_show = sub.add_parser("show", help="a task's controllers: every resolved gain and where it came from")
+    p_show.add_argument("task", help="catalogue name (qdrone/x) or a .toml path")
+    p_show.add_argument(
+        "--set", action="append", metavar="KEY=VALUE", help="override a task key (controllers.ilc.l_xy=2.0)"
+    )
+    p_show.set_defaults(func=_cmd_show)
 
     p_run = sub.add_parser("run", help="run one task: open loop, or K trials of a controller")
     p_run.add_argument("task", help="catalogue name (srv02_rigid/sine) or a .toml path")

@@ -1,8 +1,27 @@
-"""Task files: one TOML file per benchmark case in ``tasks/<plant>/<case>.toml``.
+"""Task files: one TOML file per benchmark case in ``tasks/<plant>/<case>.toml``, over the
+plant's shared ``tasks/<plant>/defaults.toml``.
 
-:func:`load_task` is the one loader. It validates the whole file (and any overrides)
-and returns a frozen :class:`TaskSpec`; any unknown key, wrong type or out-of-range
-value raises :class:`~ilc_mj.errors.ConfigError` naming the file, the key and the value.
+:func:`load_task` is the one loader. A task is read in layers, each laid over the one
+before key by key (tables merge, any other value replaces; a trajectory table, one with a
+``type``, replaces as a whole; ``tolerance`` and ``tolerance_deg`` replace each other):
+
+1. the law's gains dataclass defaults (``ilc_mj/control/policies/*.py``), and the values a
+   law reads from the task where no layer gives them (``task_defaults`` on the gains
+   dataclass: the drone's nominal mass and inertia from its model, the flexible arm's
+   oracle dead-zone from ``[deadzone]``);
+2. ``tasks/<plant>/defaults.toml``: what every task of the plant shares — the control
+   period and the controllers every task runs, with their shared gains, iterations,
+   table and baseline flag;
+3. the task file: what the case is (reference, horizon, disturbances, tolerance, thesis
+   rows, expect pins) and the gains it really changes; ``shared_controllers`` picks which
+   of the plant's controllers it runs (default: all), and it may add its own;
+4. overrides (``--set``, or keyword arguments of :func:`load_task`).
+
+The whole result (and every layer's keys) is validated and returned as a frozen
+:class:`TaskSpec`; any unknown key, wrong type or out-of-range value raises
+:class:`~ilc_mj.errors.ConfigError` naming the file the value came from, the key and the
+value. Each :class:`ControllerSpec` records where each of its values came from
+(``sources``; ``ilc-mj show TASK`` prints them).
 
 Top-level keys (see any file in ``tasks/`` for a worked example):
 
@@ -19,24 +38,33 @@ Top-level keys (see any file in ``tasks/`` for a worked example):
 ``[reference]``      one trajectory per output channel (``references`` types);
                      channels left out hold 0
 ``[open_loop]``      one trajectory per actuator: the input ``ilc-mj run`` applies
-                     without a controller (zero if left out)
-``[deadzone]``       the actuator dead-zone of eq. 3.61 (docs/conventions.md §3; ``enabled = false``
-                     switches it off)
+                     without a controller; an actuator left out holds the nominal model's
+                     first keyframe (the hover thrust on the rotorcraft, 0 V on the arms)
+``[deadzone]``       the actuator dead-zone of eq. 3.61, docs/conventions.md §3
+                     (``enabled = false`` switches it off)
 ``[[disturbances]]`` repetitive disturbances (types in :class:`DisturbanceSpec`)
+``shared_controllers`` which controllers of ``defaults.toml`` the task runs (default: all)
 ``[controllers.<name>]`` ``law`` + gains; ``iterations``; ``tolerance``; ``table`` (the
                      thesis table the controller's row belongs to); ``baseline = true``
                      for a learning-off baseline; ``[controllers.<name>.thesis]`` the
                      thesis' reported numbers (shown beside ours in reports);
                      ``[controllers.<name>.expect]`` what the regression tests pin
+
+``defaults.toml`` takes the same keys but ``plant``, ``title``, ``thesis``,
+``description``, ``reference`` and ``shared_controllers`` (it is not a task:
+:func:`task_names` leaves it out).
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import difflib
 import math
+import re
 import tomllib
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -48,13 +76,22 @@ from ilc_mj.env.spec import (
     DeadZoneSpec,
     DisturbanceSpec,
     Expectation,
+    LawContext,
     SensingSpec,
     TaskSpec,
 )
 from ilc_mj.errors import ConfigError, UnknownTaskError
-from ilc_mj.plants import plant_module, plant_names
+from ilc_mj.plants import model_file, nominal_keyframe, plant_module, plant_names
 from ilc_mj.resources import tasks_dir
 from ilc_mj.schema import check_keys, from_table
+
+#: the plant layer's file name in ``tasks/<plant>/``; never a task
+DEFAULTS_FILE = "defaults.toml"
+#: the source label of overrides (``--set``, keyword arguments of :func:`load_task`)
+OVERRIDE = "--set"
+#: the source label of a gain nobody sets: the law's gains dataclass default
+LAW_DEFAULT = "law default"
+DEFAULT_ITERATIONS = 10
 
 _DISTURBANCE_KEYS = {
     "input": {"actuator", "signal"},
@@ -79,8 +116,11 @@ _TOP_KEYS = {
     "open_loop",
     "deadzone",
     "disturbances",
+    "shared_controllers",
     "controllers",
 }
+# what a plant's defaults.toml may set: everything but what names or defines a case
+_DEFAULTS_KEYS = _TOP_KEYS - {"plant", "title", "thesis", "description", "reference", "shared_controllers"}
 _CONTROLLER_KEYS = {
     "law",
     "iterations",
@@ -91,6 +131,144 @@ _CONTROLLER_KEYS = {
     "thesis",
     "baseline",
 }
+# keys of one table that say the same thing: a layer giving one replaces the others
+_ALTERNATIVES = (frozenset({"tolerance", "tolerance_deg"}),)
+_REMOVE = object()  # an override that deletes a key (``deadzone=False``)
+
+KeyPath = tuple[str, ...]  # a key's path in the task table: ("controllers", "ilc", "l_xy")
+
+
+# --- layers ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Layer:
+    """One source of task keys: its label (what ``ilc-mj show`` prints), the file an error
+    in it names, and its table."""
+
+    label: str
+    where: str
+    table: Mapping[str, Any]
+    kind: str = "task"  # "defaults" (the plant's), "task" or "override"
+
+
+@dataclass(frozen=True)
+class TaskLayers:
+    """A task before merging: its name, its file (``where``) and its layers, lowest first."""
+
+    name: str
+    where: str
+    plant: str
+    layers: tuple[Layer, ...]
+
+
+def _mark(sources: dict[KeyPath, str], path: KeyPath, value: Any, label: str) -> None:
+    sources[path] = label
+    if isinstance(value, Mapping):
+        for key, item in value.items():
+            _mark(sources, (*path, key), item, label)
+
+
+def _drop(sources: dict[KeyPath, str], path: KeyPath) -> None:
+    for key in [k for k in sources if k[: len(path)] == path]:
+        del sources[key]
+
+
+def _plain(value: Any) -> Any:
+    """Returns a deep copy with every mapping a dict."""
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return copy.deepcopy(value)
+
+
+def _overlay(base: dict, top: Mapping, label: str, sources: dict[KeyPath, str], path: KeyPath = ()) -> None:
+    """Lays ``top`` over ``base`` in place, key by key, recording each value's source."""
+    for group in _ALTERNATIVES:
+        if group & top.keys():
+            for key in group - top.keys():
+                base.pop(key, None)
+                _drop(sources, (*path, key))
+    for key, value in top.items():
+        here = (*path, key)
+        if value is _REMOVE:
+            base.pop(key, None)
+            _drop(sources, here)
+            sources[here] = label
+        elif isinstance(value, Mapping) and "type" not in value and isinstance(base.get(key), Mapping):
+            base[key] = dict(base[key])
+            sources[here] = label  # the table was touched here (cross-field errors blame it)
+            _overlay(base[key], value, label, sources, here)
+        else:
+            _drop(sources, here)
+            base[key] = _plain(value)
+            _mark(sources, here, value, label)
+
+
+def merge_layers(task: TaskLayers) -> tuple[dict[str, Any], dict[KeyPath, str]]:
+    """Returns the merged task table and, by key path, the label of the layer each value
+    came from. ``shared_controllers`` in a layer drops the plant's controllers it does not
+    name."""
+    raw: dict[str, Any] = {}
+    sources: dict[KeyPath, str] = {}
+    shared: list[str] = []
+    for layer in task.layers:
+        table = layer.table
+        if "shared_controllers" in table:
+            table = _pick_shared(table, raw, shared, layer.where)
+            for name in set(shared) - set(raw["controllers"]):
+                _drop(sources, ("controllers", name))
+        _overlay(raw, table, layer.label, sources)
+        if layer.kind == "defaults":
+            shared = list(raw.get("controllers", {}))
+    return raw, sources
+
+
+def _pick_shared(table: Mapping, raw: dict, shared: list[str], where: str) -> dict:
+    """Drops from ``raw`` the plant's controllers that ``table['shared_controllers']`` leaves
+    out; returns ``table`` without that key."""
+    wanted = table["shared_controllers"]
+    if not isinstance(wanted, list) or not all(isinstance(n, str) for n in wanted):
+        raise ConfigError(where, "shared_controllers", f"must be a list of controller names, got {wanted!r}")
+    for name in wanted:
+        if name not in shared:
+            raise ConfigError(
+                where,
+                "shared_controllers",
+                f"no shared controller {name!r} (shared: {', '.join(shared) or 'none'})",
+            )
+    own = table.get("controllers", {})
+    for name in own if isinstance(own, Mapping) else ():
+        if name in shared and name not in wanted:
+            raise ConfigError(
+                where,
+                f"controllers.{name}",
+                "is a shared controller that shared_controllers leaves out: list it there or rename it",
+            )
+    ctrls = raw.get("controllers", {})
+    raw["controllers"] = {n: c for n, c in ctrls.items() if n not in shared or n in wanted}
+    return {k: v for k, v in table.items() if k != "shared_controllers"}
+
+
+def _nest(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Returns overrides as a table. Keys may be dotted (``deadzone.b_r``);
+    ``disturbances=False`` and ``deadzone=False`` switch those features off."""
+    nested: dict[str, Any] = {}
+    for key, value in overrides.items():
+        parts = key.split(".")
+        node = nested
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    if nested.get("disturbances") is False:
+        nested["disturbances"] = []
+    if nested.get("deadzone") is False:
+        nested["deadzone"] = _REMOVE
+    return nested
+
+
+# --- validation ------------------------------------------------------------------------
 
 
 def _tolerance(table: Mapping, where: str, prefix: str, angular: bool, default: float | None) -> float:
@@ -158,12 +336,29 @@ def _disturbance(table: Any, where: str, prefix: str) -> DisturbanceSpec | None:
     )
 
 
-def _controllers(table: Any, where: str, angular: bool, task_tolerance: float) -> dict:
+def _dotted(path: KeyPath) -> str:
+    return ".".join(path)
+
+
+def _source(sources: Mapping[KeyPath, str], path: KeyPath, default: str) -> str:
+    return sources.get(path, default)
+
+
+def _controllers(
+    table: Any,
+    where: str,
+    angular: bool,
+    task_tolerance: float,
+    context: LawContext,
+    sources: Mapping[KeyPath, str],
+) -> dict:
     if not isinstance(table, Mapping):
         raise ConfigError(where, "controllers", f"must be a table, got {table!r}")
+    tolerance_from = next((sources[(k,)] for k in ("tolerance", "tolerance_deg") if (k,) in sources), where)
     out = {}
     for name, raw in table.items():
         prefix = f"controllers.{name}"
+        at: KeyPath = ("controllers", name)
         if not isinstance(raw, Mapping):
             raise ConfigError(where, prefix, f"must be a table, got {raw!r}")
         law = raw.get("law")
@@ -178,8 +373,16 @@ def _controllers(table: Any, where: str, angular: bool, task_tolerance: float) -
             )
         gains_cls = LAWS[law].gains
         gains_table = {k: v for k, v in raw.items() if k not in _CONTROLLER_KEYS}
+        origin = {k: _source(sources, (*at, k), where) for k in gains_table}
+        # values the law reads from the task (its model, its dead-zone) where no layer gives them
+        hook = getattr(gains_cls, "task_defaults", None)
+        derived = hook(gains_table, context) if hook is not None else {}
+        for key, (value, src) in derived.items():
+            if key not in gains_table:
+                gains_table[key] = value
+                origin[key] = src
         gains = from_table(gains_cls, gains_table, where, prefix)
-        iterations = raw.get("iterations", 10)
+        iterations = raw.get("iterations", DEFAULT_ITERATIONS)
         if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
             raise ConfigError(where, f"{prefix}.iterations", f"must be an integer >= 1, got {iterations!r}")
         tolerance = _tolerance(raw, where, f"{prefix}.", angular, task_tolerance)
@@ -206,6 +409,21 @@ def _controllers(table: Any, where: str, angular: bool, task_tolerance: float) -
         baseline = raw.get("baseline", False)
         if not isinstance(baseline, bool):
             raise ConfigError(where, f"{prefix}.baseline", f"must be true or false, got {baseline!r}")
+        provenance = {f.name: origin.get(f.name, LAW_DEFAULT) for f in dataclasses.fields(gains_cls)}
+        own_tolerance = next((k for k in ("tolerance", "tolerance_deg") if k in raw), None)
+        provenance.update(
+            law=_source(sources, (*at, "law"), where),
+            iterations=_source(sources, (*at, "iterations"), f"default ({DEFAULT_ITERATIONS})"),
+            tolerance=(
+                _source(sources, (*at, own_tolerance), where)
+                if own_tolerance
+                else f"the task's tolerance ({tolerance_from})"
+            ),
+            table=_source(sources, (*at, "table"), "default"),
+            baseline=_source(sources, (*at, "baseline"), "default"),
+            expect=_source(sources, (*at, "expect"), "none"),
+            thesis=_source(sources, (*at, "thesis"), "none"),
+        )
         out[name] = ControllerSpec(
             name=name,
             law=law,
@@ -216,37 +434,9 @@ def _controllers(table: Any, where: str, angular: bool, task_tolerance: float) -
             table=table_name,
             thesis=MappingProxyType(dict(thesis)),
             baseline=baseline,
+            sources=MappingProxyType(provenance),
         )
     return out
-
-
-def _merge(base: dict, overrides: Mapping) -> dict:
-    out = copy.deepcopy(base)
-    for key, value in overrides.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = _merge(dict(out[key]), value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
-
-
-def _apply_overrides(raw: dict, overrides: Mapping[str, Any]) -> dict:
-    """Merges overrides. Keys may be dotted (``deadzone.b_r``); ``disturbances=False``
-    and ``deadzone=False`` switch those features off."""
-    nested: dict[str, Any] = {}
-    for key, value in overrides.items():
-        parts = key.split(".")
-        node = nested
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = value
-    if nested.get("disturbances") is False:
-        nested.pop("disturbances")
-        raw = {**raw, "disturbances": []}
-    if nested.get("deadzone") is False:
-        nested.pop("deadzone")
-        raw = {k: v for k, v in raw.items() if k != "deadzone"}
-    return _merge(raw, nested)
 
 
 def controller_overrides(controller: str, sets: Mapping[str, Any]) -> dict[str, Any]:
@@ -276,9 +466,19 @@ def parse_set(items: Sequence[str]) -> dict[str, object]:
     return out
 
 
-def parse_task(raw: Mapping[str, Any], name: str, where: str) -> TaskSpec:
-    """Validates a task table (already read from TOML) and returns its TaskSpec."""
-    check_keys(raw, _TOP_KEYS, where)
+def parse_task(
+    raw: Mapping[str, Any],
+    name: str,
+    where: str,
+    sources: Mapping[KeyPath, str] | None = None,
+    layers: tuple[str, ...] = (),
+) -> TaskSpec:
+    """Validates a merged task table (already read from TOML) and returns its TaskSpec.
+
+    ``sources`` (from :func:`merge_layers`) says which layer each value came from; without
+    it every value is the task file's."""
+    sources = {} if sources is None else sources
+    check_keys(raw, _TOP_KEYS - {"shared_controllers"}, where)
     plant = raw.get("plant")
     if plant not in plant_names():
         raise ConfigError(where, "plant", f"unknown plant {plant!r} (known: {', '.join(plant_names())})")
@@ -312,8 +512,11 @@ def parse_task(raw: Mapping[str, Any], name: str, where: str) -> TaskSpec:
     if not isinstance(open_table, Mapping):
         raise ConfigError(where, "open_loop", f"must be a table, got {open_table!r}")
     check_keys(open_table, set(module.ACTUATORS), where, "open_loop")
+    key = nominal_keyframe(plant)
+    held = {} if key is None else key.ctrl  # an actuator left out holds the keyframe's ctrl
     open_loop = {
-        a: references.build(open_table.get(a, 0.0), f"{where}: open_loop.{a}") for a in module.ACTUATORS
+        a: references.build(open_table.get(a, held.get(a, 0.0)), f"{where}: open_loop.{a}")
+        for a in module.ACTUATORS
     }
 
     deadzone = None
@@ -339,17 +542,29 @@ def parse_task(raw: Mapping[str, Any], name: str, where: str) -> TaskSpec:
             continue
         known = module.ACTUATORS if spec.type in ("input", "actuator_gain") else module.BODIES
         if spec.target not in known:
-            key = "actuator" if spec.type in ("input", "actuator_gain") else "body"
+            key_name = "actuator" if spec.type in ("input", "actuator_gain") else "body"
             raise ConfigError(
                 where,
-                f"disturbances[{k}].{key}",
-                f"unknown {key} {spec.target!r} (known: {', '.join(known)})",
+                f"disturbances[{k}].{key_name}",
+                f"unknown {key_name} {spec.target!r} (known: {', '.join(known)})",
             )
         disturbances.append(spec)
 
     any_angular = any(angular)
     tolerance = _tolerance(raw, where, "", any_angular, None)
-    controllers = _controllers(raw.get("controllers", {}), where, any_angular, tolerance)
+    context = LawContext(
+        plant=plant,
+        deadzone=deadzone,
+        sources=MappingProxyType(
+            {_dotted(p): s for p, s in sources.items() if p[:1] == ("deadzone",)}
+            | {
+                f"deadzone.{f.name}": "DeadZoneSpec default"
+                for f in dataclasses.fields(DeadZoneSpec)
+                if ("deadzone", f.name) not in sources
+            }
+        ),
+    )
+    controllers = _controllers(raw.get("controllers", {}), where, any_angular, tolerance, context, sources)
 
     return TaskSpec(
         name=name,
@@ -370,7 +585,11 @@ def parse_task(raw: Mapping[str, Any], name: str, where: str) -> TaskSpec:
         controllers=MappingProxyType(controllers),
         outputs=outputs,
         angular=angular,
+        layers=layers,
     )
+
+
+# --- files -----------------------------------------------------------------------------
 
 
 def read_toml(path: Path) -> dict[str, Any]:
@@ -385,9 +604,14 @@ def read_toml(path: Path) -> dict[str, Any]:
 
 
 def task_names() -> list[str]:
-    """Returns every task in the catalogue as ``plant/case``, sorted."""
+    """Returns every task in the catalogue as ``plant/case``, sorted (a plant's
+    ``defaults.toml`` is not a task)."""
     root = tasks_dir()
-    return sorted(p.relative_to(root).with_suffix("").as_posix() for p in root.glob("*/*.toml"))
+    return sorted(
+        p.relative_to(root).with_suffix("").as_posix()
+        for p in root.glob("*/*.toml")
+        if p.name != DEFAULTS_FILE
+    )
 
 
 def task_path(name: str) -> Path:
@@ -398,12 +622,20 @@ def task_path(name: str) -> Path:
     return tasks_dir() / f"{name}.toml"
 
 
-def load_task(name_or_path: str | Path, **overrides: Any) -> TaskSpec:
-    """Loads and validates a task by catalogue name (``srv02_rigid/sine``) or file path.
+def defaults_path(plant: str) -> Path:
+    """Returns ``tasks/<plant>/defaults.toml``, the plant layer (it need not exist)."""
+    return tasks_dir() / plant / DEFAULTS_FILE
 
-    Overrides replace keys before validation; dotted keys reach into tables
-    (``load_task("srv02_rigid/sine", **{"deadzone.b_r": 0.3})``).
-    """
+
+def _label(path: Path) -> str:
+    try:
+        return path.resolve().relative_to(tasks_dir().parent.resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
+def read_layers(name_or_path: str | Path, **overrides: Any) -> TaskLayers:
+    """Reads a task's layers (plant defaults, the task file, the overrides), unmerged."""
     text = str(name_or_path)
     if text.endswith(".toml"):
         path = Path(text)
@@ -415,11 +647,111 @@ def load_task(name_or_path: str | Path, **overrides: Any) -> TaskSpec:
     else:
         path = task_path(text)
         name = text
-    try:
-        where = path.relative_to(tasks_dir().parent).as_posix()
-    except ValueError:
-        where = str(path)
+    where = _label(path)
+    if path.name == DEFAULTS_FILE:
+        raise ConfigError(where, "", f"a plant's {DEFAULTS_FILE} is not a task")
     raw = read_toml(path)
+    plant = overrides.get("plant", raw.get("plant"))
+    if plant not in plant_names():
+        raise ConfigError(where, "plant", f"unknown plant {plant!r} (known: {', '.join(plant_names())})")
+    if path.parent.resolve() == (tasks_dir() / path.parent.name).resolve() and path.parent.name != plant:
+        raise ConfigError(where, "plant", f"{plant!r}, but the file is in tasks/{path.parent.name}/")
+    layers = []
+    shared = defaults_path(plant)
+    if shared.is_file():
+        shared_where = _label(shared)
+        table = read_toml(shared)
+        check_keys(table, _DEFAULTS_KEYS, shared_where)
+        layers.append(Layer(shared_where, shared_where, table, "defaults"))
+    layers.append(Layer(where, where, raw, "task"))
     if overrides:
-        raw = _apply_overrides(raw, overrides)
-    return parse_task(raw, name, where)
+        layers.append(Layer(OVERRIDE, where, _nest(overrides), "override"))
+    return TaskLayers(name=name, where=where, plant=plant, layers=tuple(layers))
+
+
+_PART = re.compile(r"[^.\[\]]+")
+
+
+def _blame(err: ConfigError, task: TaskLayers, sources: Mapping[KeyPath, str]) -> ConfigError:
+    """Returns ``err`` naming the file its key came from (a plant's defaults.toml, say),
+    or ``err`` itself when that is the task file."""
+    if not err.where.startswith(task.where):
+        return err
+    inner = err.where[len(task.where) :].lstrip(": ")
+    parts = tuple(_PART.findall(f"{inner}.{err.key}" if inner else err.key))
+    parts = tuple(p for p in parts if not p.isdigit())
+    label = next((sources[parts[:n]] for n in range(len(parts), 0, -1) if parts[:n] in sources), None)
+    files = {layer.label: layer.where for layer in task.layers}
+    where = files.get(label, task.where)
+    if where == task.where:
+        return err
+    head = f"{err.where}: {err.key}: " if err.key else f"{err.where}: "
+    message = str(err)[len(head) :]
+    return ConfigError(where + err.where[len(task.where) :], err.key, message)
+
+
+def build_task(task: TaskLayers) -> TaskSpec:
+    """Merges a task's layers and validates the result (see the module docstring)."""
+    raw, sources = merge_layers(task)
+    files = tuple(layer.label for layer in task.layers)
+    try:
+        return parse_task(raw, task.name, task.where, sources, files)
+    except ConfigError as err:
+        raise _blame(err, task, sources) from None
+
+
+def load_task(name_or_path: str | Path, **overrides: Any) -> TaskSpec:
+    """Loads and validates a task by catalogue name (``srv02_rigid/sine``) or file path.
+
+    Overrides replace keys before validation; dotted keys reach into tables
+    (``load_task("srv02_rigid/sine", **{"deadzone.b_r": 0.3})``).
+    """
+    return build_task(read_layers(name_or_path, **overrides))
+
+
+# --- ilc-mj show -----------------------------------------------------------------------
+
+
+def _value(value: Any) -> str:
+    return repr(value) if not isinstance(value, str) else f'"{value}"'
+
+
+def describe_task(spec: TaskSpec) -> str:
+    """Returns what ``ilc-mj show`` prints: every controller with its law, each resolved
+    gain and where it came from, its iterations, tolerance and expect."""
+    degrees = all(spec.angular)  # a tolerance in rad when every output is an angle
+
+    def tol(value: float) -> str:
+        return f"{math.degrees(value):.6g}° ({value!r} rad)" if degrees else repr(value)
+
+    lines = [
+        f"{spec.name}: {spec.title}",
+        f"  read from: {' < '.join((LAW_DEFAULT + 's', model_file(spec.plant), *spec.layers))}",
+        f"  plant {spec.plant}; horizon {spec.horizon_steps} × {spec.control_timestep!r} s = "
+        f"{spec.duration:g} s; tolerance {tol(spec.tolerance)}",
+    ]
+    for name, ctrl in spec.controllers.items():
+        src = ctrl.sources
+        expect = (
+            "-"
+            if ctrl.expect is None
+            else ", ".join(
+                f"{k} = {tol(v) if k == 'tolerance' else repr(v)}"
+                for k, v in dataclasses.asdict(ctrl.expect).items()
+            )
+        )
+        rows = [(f.name, _value(getattr(ctrl.gains, f.name))) for f in dataclasses.fields(ctrl.gains)]
+        rows += [
+            ("iterations", repr(ctrl.iterations)),
+            ("tolerance", tol(ctrl.tolerance)),
+            ("table", _value(ctrl.table)),
+            ("baseline", repr(ctrl.baseline)),
+        ]
+        width = max(len(k) for k, _ in rows)
+        vwidth = max(len(v) for _, v in rows)
+        lines.append(f"[{name}] law {ctrl.law}: {LAWS[ctrl.law].summary}  ({src.get('law', '')})")
+        lines += [f"  {k:<{width}}  {v:<{vwidth}}  {src.get(k, '')}" for k, v in rows]
+        lines.append(f"  {'expect':<{width}}  {expect}  ({src.get('expect', '')})")
+        if ctrl.thesis:
+            lines.append(f"  {'thesis':<{width}}  {', '.join(ctrl.thesis)}  ({src.get('thesis', '')})")
+    return "\n".join(lines)

@@ -35,10 +35,20 @@ def test_every_catalogue_task_validates(task):
 
 
 def test_good_file_loads_with_defaults(tmp_path):
-    spec = load_task(write(tmp_path, GOOD))
+    path = write(tmp_path, GOOD)
+    spec = load_task(path)
     assert spec.tolerance == pytest.approx(math.radians(0.6))
     assert spec.controllers["pd"].gains.r == -0.12
     assert spec.deadzone is None and spec.disturbances == ()
+    # a file outside the catalogue still inherits its plant's layer, tasks/srv02_rigid/defaults.toml
+    assert list(spec.controllers) == ["pd", "adaptive", "adaptive_off", "p"]
+    pd = spec.controllers["pd"]
+    assert (pd.sources["gamma"], pd.sources["r"]) == (str(path), "law default")
+    assert spec.controllers["adaptive"].sources["law"] == "tasks/srv02_rigid/defaults.toml"
+    assert spec.open_loop["servo_voltage"].evaluate(0.0) == 0.0  # the model's home keyframe
+    picked = GOOD.replace('plant = "srv02_rigid"', 'plant = "srv02_rigid"\nshared_controllers = ["pd"]')
+    only = load_task(write(tmp_path, picked))
+    assert list(only.controllers) == ["pd"]
 
 
 @pytest.mark.parametrize(

@@ -17,12 +17,24 @@ import pytest
 from scipy.linalg import eigh
 from scipy.optimize import brentq
 
-from ilc_mj.plants import flex_chain, srv02_flex
+from ilc_mj.config import load_task, task_names
+from ilc_mj.plants import flex_chain, plant_names, srv02_flex
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
-MODEL_NAMES = ("srv02_rigid", "srv02_flex", "qdrone", "gimbal")
-CONTROL_PERIOD = {"srv02_rigid": 0.002, "srv02_flex": 0.002, "qdrone": 0.01, "gimbal": 0.01}
+MODEL_NAMES = plant_names()  # the plant registry: every models/<stem>.xml with its module
+
+
+def _control_period(plant: str) -> float:
+    """Returns the control period Δ (s) the plant's tasks run at (the longest, should they
+    differ); a plant without tasks yet steps at its model's timestep."""
+    periods = [load_task(t).control_timestep for t in task_names() if t.split("/")[0] == plant]
+    if periods:
+        return max(periods)
+    return mujoco.MjModel.from_xml_path(str(MODELS / f"{plant}.xml")).opt.timestep
+
+
+CONTROL_PERIOD = {name: _control_period(name) for name in MODEL_NAMES}
 
 # Quanser SRV02, high gear (models/README.md, "SRV02").
 RM, KT, KM, KG, ETA_G, ETA_M = 2.6, 7.68e-3, 7.68e-3, 70.0, 0.90, 0.69

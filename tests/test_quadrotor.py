@@ -14,6 +14,7 @@ import pytest
 from ilc_mj.config import load_task, task_names
 from ilc_mj.control.laws import classic as laws
 from ilc_mj.control.laws.hierarchical import sliding_ilc_update
+from ilc_mj.control.policies.quadrotor import nominal_airframe
 from ilc_mj.plants.qdrone import allocation_matrix, build_model, mix
 from ilc_mj.run.runner import run_controller
 from ilc_mj.testing import assert_converges
@@ -21,25 +22,23 @@ from ilc_mj.testing import assert_converges
 SPIN = {1: "CW", 2: "CCW", 3: "CCW", 4: "CW"}  # models/README.md
 ROTOR_XY = {1: (-0.0879, -0.1068), 2: (0.0879, -0.1068), 3: (-0.0879, 0.1068), 4: (0.0879, 0.1068)}
 YAW_PER_THRUST = 0.01234
-LO, HI = np.zeros(4), np.full(4, 5.5)
-HOVER_TOTAL = 1.121 * 9.81
+LO, HI = build_model().actuator_ctrlrange.T  # each rotor's thrust range (N), from the model
+_AIRFRAME = nominal_airframe("qdrone")
+HOVER_TOTAL = _AIRFRAME.mass * _AIRFRAME.gravity  # m·g (N) of models/qdrone.xml
 
 DRONE_TASKS = [n for n in task_names() if n.startswith("qdrone/")]
 GIMBAL_TASKS = [n for n in task_names() if n.startswith("gimbal/")]
-FREE_FLIGHT = ("x", "y", "z1", "z2", "z3", "xy", "xyz")
-COMMANDED = {
-    "x": "x",
-    "y": "y",
-    "z1": "z",
-    "z2": "z",
-    "z3": "z",
-    "xy": "xy",
-    "xyz": "xyz",
-    "sim_x": "x",
-    "sim_y": "y",
-    "sim_z": "z",
-    "sim_yaw": "w",
-}
+
+
+def _commanded(task: str) -> str:
+    """Returns the channels the task's reference moves, as letters (x, y, z; w for yaw)."""
+    spec = load_task(task)
+    t = np.arange(spec.horizon_steps + 1) * spec.control_timestep
+    moving = [ch for ch in spec.outputs if np.ptp(spec.reference[ch].evaluate(t)) > 0]
+    return "".join("w" if ch == "yaw" else ch for ch in moving)
+
+
+COMMANDED = {task.split("/")[1]: _commanded(task) for task in DRONE_TASKS}
 
 
 @pytest.fixture(scope="module")

@@ -13,12 +13,13 @@ from typing import Any
 
 from ilc_mj.config import controller_overrides, load_task, task_names, task_path
 from ilc_mj.errors import ConfigError
+from ilc_mj.plants import plant_names
 from ilc_mj.run.results import run_stem
 
-#: --quick: (plant, number of controllers) — the rigid arm's first two thesis controllers
-#: and one controller of the shortest gimbal and drone tasks, 3 iterations each
-QUICK_PLANTS = (("srv02_rigid", 2), ("gimbal", 1), ("qdrone", 1))
+#: --quick: 3 iterations of one thesis controller per law on the shortest task of every
+#: plant (the plant registry's) whose trial is at most QUICK_MAX_STEPS control steps
 QUICK_ITERATIONS = 3
+QUICK_MAX_STEPS = 5000  # the rigid arm's 8 s (4000 steps) is in, the flexible arm's 40 s is not
 
 
 @dataclass(frozen=True)
@@ -140,19 +141,23 @@ def plan(
 
 
 def quick_plan() -> list[Job]:
-    """Returns the ``--quick`` jobs: a first look in well under 30 s (``QUICK_PLANTS``)."""
-    jobs: list[Job] = []
+    """Returns the ``--quick`` jobs, a first look in well under 30 s: for every plant of the
+    registry, its shortest task of at most ``QUICK_MAX_STEPS`` steps that has thesis
+    controllers (a ``table``, not a baseline), the first of them for each law, 3 iterations
+    each; longest first, as the pool runs them."""
     specs = [load_task(n) for n in task_names()]
-    for plant, count in QUICK_PLANTS:
+    jobs: list[Job] = []
+    for plant in plant_names():
         candidates = sorted(
-            (s for s in specs if s.plant == plant and s.controllers),
+            (s for s in specs if s.plant == plant and s.horizon_steps <= QUICK_MAX_STEPS),
             key=lambda s: (s.horizon_steps * s.control_timestep, s.name),
         )
-        # the shortest task of the plant that has thesis controllers
         for spec in candidates:
-            thesis = [c for c, ctrl in spec.controllers.items() if ctrl.table and not ctrl.baseline]
-            if thesis:
-                for name in thesis[:count]:
-                    jobs += plan([spec.name], [name], QUICK_ITERATIONS)
+            first: dict[str, str] = {}  # law -> its first thesis controller
+            for name, ctrl in spec.controllers.items():
+                if ctrl.table and not ctrl.baseline:
+                    first.setdefault(ctrl.law, name)
+            if first:
+                jobs += plan([spec.name], list(first.values()), QUICK_ITERATIONS)
                 break
-    return jobs
+    return sorted(jobs, key=lambda j: -j.cost)

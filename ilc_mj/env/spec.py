@@ -61,7 +61,13 @@ class Expectation:
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """A controller configured for a task: its law, validated gains and run length."""
+    """A controller configured for a task: its law, validated gains and run length.
+
+    ``sources`` says where each value came from, by key (every gain, ``law``,
+    ``iterations``, ``tolerance``, ``table``, ``baseline``, ``expect``, ``thesis``): ``law
+    default``, the model (``models/qdrone.xml``), ``tasks/<plant>/defaults.toml``, the task
+    file, or ``--set``. Provenance only: it takes no part in comparing specs.
+    """
 
     name: str
     law: str
@@ -72,6 +78,19 @@ class ControllerSpec:
     table: str = ""
     thesis: Mapping[str, Any] = field(default_factory=dict)
     baseline: bool = False
+    sources: Mapping[str, str] = field(default_factory=dict, compare=False)
+
+
+@dataclass(frozen=True)
+class LawContext:
+    """What a law's gains may read from its task when a task leaves a gain out
+    (``task_defaults`` on a gains dataclass): the plant, whose nominal model ships as
+    ``models/<plant>.xml``, the task's dead-zone (None without one) and where each task
+    value came from, by dotted key (``deadzone.b_r``)."""
+
+    plant: str
+    deadzone: DeadZoneSpec | None = None
+    sources: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -96,6 +115,9 @@ class TaskSpec:
     controllers: Mapping[str, ControllerSpec]
     outputs: tuple[str, ...]
     angular: tuple[bool, ...]
+    #: the files the task was read from, lowest first (``tasks/<plant>/defaults.toml``, the
+    #: task file); provenance only
+    layers: tuple[str, ...] = field(default=(), compare=False)
 
     @property
     def duration(self) -> float:

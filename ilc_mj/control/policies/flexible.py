@@ -14,7 +14,7 @@ e = θ_d − θ (observation ``error``), so e_th = −e. Everything here is conv
 * eq. 3.76, s = θ̇ − θ̇_r = −(ė + λe): the thesis' s (positive when the hub runs ahead).
   The recorded signal ``s`` is this s.
 
-Where the thesis is open (documented choices, also in ``tasks/srv02_flex/sine.toml``):
+Where the thesis is open (documented choices):
 
 * Regressor. Θ = [Θ_θ | Θ_p] is split per row of eq. 3.60 and *reduced* to the terms a
   voltage-driven hub and a one-coordinate link keep:
@@ -33,17 +33,20 @@ Where the thesis is open (documented choices, also in ``tasks/srv02_flex/sine.to
   convention of docs/conventions.md §3, b_l ≤ 0 ≤ b_r, so the true m_l b_l ≤ 0.
   Adapted by eq. 3.73, ξ̂̇ = −Γ ψ̄ s with ψ̄ of eq. 3.72, explicit Euler, projected onto a
   box with m̂ > 0, m̂_r b̂_r ≥ 0 ≥ m̂_l b̂_l, and carried across trials like Θ̂. Γ is not in Table 3.1
-  (``gamma_dz``; the task uses 0.1, reasons in its TOML).
+  (``gamma_dz``, default 0.1: the reasons are at :class:`FlexibleGains`).
 * Q-filter. ``q_cutoff`` > 0 low-passes ŵ_θ, ŵ_p after every update (zero phase), the
-  usual ILC robustness filter; 0 is the law as printed. Learning ŵ(t) from s(t) at the
-  same sample slowly amplifies content above ~1 Hz from trial to trial on this plant.
+  usual ILC robustness filter (default 1 Hz); 0 is the law as printed. Learning ŵ(t) from
+  s(t) at the same sample slowly amplifies content above ~1 Hz from trial to trial on
+  this plant.
 * The action is clipped to the actuator range (±10 V) by :class:`ILCPolicy`; ξ̂ adapts
   with the command actually sent.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -62,6 +65,7 @@ from ilc_mj.control.laws.flexible import (
     xi_step,
 )
 from ilc_mj.control.policies.base import ILCPolicy, require
+from ilc_mj.env.spec import LawContext
 from ilc_mj.schema import bounds
 
 INVERSES = ("smooth", "none", "exact")
@@ -73,16 +77,25 @@ N_THETA = 6  # [J, B, M_θp | M_pp, η₁, k_p], see the module docstring
 
 @dataclass(frozen=True)
 class FlexibleGains:
-    """Flexible-arm adaptive ILC (eqs. 3.63–3.83). Defaults: thesis Table 3.1.
+    """Flexible-arm adaptive ILC (eqs. 3.63–3.83). Defaults: thesis Table 3.1, and ours
+    for the two gains it leaves open, ``gamma_dz`` and ``q_cutoff`` (below).
 
     ``inverse``: ``"smooth"`` (eqs. 3.63–3.64 with ξ̂ adapted by 3.73, the thesis design),
     ``"none"`` (u_d sent as it is, Figs 3.22–3.23), ``"exact"`` (eq. 3.61 inverted with the
-    true parameters ``oracle_*`` copied into the task file — a reference row only, it
-    needs ``oracle = true``). ``gamma_dz``: Γ of eq. 3.73, which Table 3.1 does not list.
+    true parameters ``oracle_*`` — a reference row only, it needs ``oracle = true``; the
+    task loader then fills them from the task's ``[deadzone]``, :meth:`task_defaults`).
+    ``gamma_dz``: Γ of eq. 3.73, which Table 3.1 does not list; 0.1, measured without the
+    Q-filter: Γ = γ = 0.5 leaves ξ̂ biased after trial 1 (m̂_l b̂_l → −0.18 against the
+    true −0.085, RMS e stalls at 0.068° by trial 10 against 0.078° without the inverse),
+    Γ = 2 goes unstable in trial 4, Γ = 0.1–0.2 reach ≈ 0.026° at trial 10 (0.05: 0.058°);
+    Γ = 0.1 ends at ξ̂ ≈ [0.92, 0.20, 0.96, −0.10] (true [1, 0.28, 0.85, −0.085]).
     ``xi0``: initial ξ̂ (Table 3.1 magnitudes; m̂_l b̂_l negative: docs/thesis_notes.md).
     ``m_min``/``m_max``/``mb_max``: the box ξ̂ is projected on; ``theta_bound``: Θ̂ ∈
-    [0, bound]; ``w_bound``: |ŵ| ≤ bound (V); ``q_cutoff``: Q-filter (Hz, 0 = none);
-    ``learning = false`` keeps the in-trial adaptation and drops ŵ's learning.
+    [0, bound]; ``w_bound``: |ŵ| ≤ bound (V); ``q_cutoff``: Q-filter (Hz, 0 = none, the
+    law as printed), 1 Hz: without it the same-sample learning slowly amplifies 1–2 Hz
+    content (max |p| 1.0 → 1.7 mm from trial 6 to 10, still growing); the reference
+    (0.05 Hz) and the disturbance (0.24 Hz) are well below it. ``learning = false`` keeps
+    the in-trial adaptation and drops ŵ's learning.
     """
 
     lam: float = field(default=5.0, metadata=bounds(lo=0.0, lo_open=True, doc="λ (1/s)"))
@@ -96,14 +109,14 @@ class FlexibleGains:
     mu: float = field(default=0.2, metadata=bounds(lo=0.0))
     eps0: float = field(default=0.01, metadata=bounds(lo=0.0, lo_open=True))
     inverse: str = "smooth"
-    gamma_dz: float = field(default=0.5, metadata=bounds(lo=0.0))
+    gamma_dz: float = field(default=0.1, metadata=bounds(lo=0.0))
     xi0: tuple[float, ...] = (1.0, 0.01, 1.0, -0.01)
     m_min: float = field(default=0.1, metadata=bounds(lo=0.0, lo_open=True))
     m_max: float = field(default=10.0, metadata=bounds(lo=0.0, lo_open=True))
     mb_max: float = field(default=2.0, metadata=bounds(lo=0.0))
     theta_bound: float = field(default=10.0, metadata=bounds(lo=0.0, lo_open=True))
     w_bound: float = field(default=10.0, metadata=bounds(lo=0.0, lo_open=True))
-    q_cutoff: float = field(default=0.0, metadata=bounds(lo=0.0, doc="Q-filter cutoff (Hz)"))
+    q_cutoff: float = field(default=1.0, metadata=bounds(lo=0.0, doc="Q-filter cutoff (Hz)"))
     oracle: bool = False
     oracle_b_r: float | None = None
     oracle_b_l: float | None = None
@@ -130,6 +143,22 @@ class FlexibleGains:
                 )
         elif self.oracle or any(x is not None for x in oracle):
             raise ValueError("oracle parameters are only for inverse = 'exact'")
+
+    @classmethod
+    def task_defaults(cls, given: Mapping[str, Any], task: LawContext) -> dict[str, tuple[Any, str]]:
+        """Returns, with ``oracle = true`` only, the true dead-zone as ``oracle_*``, by gain,
+        with where each was read: the task's ``[deadzone]``, or the identity (b = 0, m = 1)
+        when the task has none. Without ``oracle = true`` the law never sees them."""
+        if given.get("oracle") is not True:
+            return {}
+        dz = task.deadzone
+        if dz is None:
+            identity = {"b_r": 0.0, "b_l": 0.0, "m_r": 1.0, "m_l": 1.0}
+            return {f"oracle_{k}": (v, "no [deadzone]: the identity") for k, v in identity.items()}
+        return {
+            f"oracle_{k}": (getattr(dz, k), f"deadzone.{k} ({task.sources.get(f'deadzone.{k}', 'default')})")
+            for k in ("b_r", "b_l", "m_r", "m_l")
+        }
 
 
 class FlexibleAdaptivePolicy(ILCPolicy):

@@ -33,28 +33,58 @@ the same controller as a plain feedback baseline.
   rotor fits), then each rotor is clipped: thrust and roll/pitch keep priority.
 
 The controller never reads the true mass, payload or rotor scale: it uses its own nominal
-``mass``/``ixx``/``iyy``/``izz`` from the gains table and the nominal model's geometry.
+``mass``/``ixx``/``iyy``/``izz`` (the gains', by default the nominal model's airframe,
+:func:`nominal_airframe`), and the nominal model's geometry and gravity.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ilc_mj.control.laws.hierarchical import sliding_ilc_update
 from ilc_mj.control.policies.base import ILCPolicy, require
+from ilc_mj.env.spec import LawContext
 from ilc_mj.plants import plant_module
 from ilc_mj.plants.qdrone import allocation_matrix, mix
 from ilc_mj.schema import bounds
 
-GRAVITY = 9.81  # m/s², as set in models/qdrone.xml and gimbal.xml
+AIRFRAME = "qdrone"  # the drone's body in models/qdrone.xml and gimbal.xml
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """The nominal rotorcraft as ``models/<plant>.xml`` defines it, no payload, no
+    disturbance: what the controller may know of the plant."""
+
+    mass: float  # kg, the airframe body with everything it carries
+    inertia: tuple[float, float, float]  # kg·m², principal, about the body axes
+    gravity: float  # m/s², |g| of the model's <option gravity> (along −z)
+    allocation: tuple[tuple[float, ...], ...]  # A of U = A·f (:func:`allocation_matrix`)
+
+
+@functools.cache
+def nominal_airframe(plant: str) -> Airframe:
+    """Returns the airframe of the nominal model ``models/<plant>.xml`` (read once)."""
+    model = plant_module(plant).build_model()
+    body = model.body(AIRFRAME)
+    a = allocation_matrix(model)
+    return Airframe(
+        mass=float(body.subtreemass[0]),
+        inertia=tuple(float(v) for v in body.inertia),
+        gravity=float(-model.opt.gravity[2]),
+        allocation=tuple(tuple(float(v) for v in row) for row in a),
+    )
 
 
 def nominal_mixer(plant: str) -> tuple[np.ndarray, np.ndarray]:
     """Returns (A, A⁻¹) of the nominal model ``models/<plant>.xml`` (no disturbances)."""
-    a = allocation_matrix(plant_module(plant).build_model())
+    a = np.array(nominal_airframe(plant).allocation)
     return a, np.linalg.inv(a)
 
 
@@ -65,12 +95,14 @@ def nominal_mixer(plant: str) -> tuple[np.ndarray, np.ndarray]:
 class GimbalILCGains:
     """Attitude-loop ILC (thesis §4.2.1). Units: α in 1/s, L in N·m·s/rad, bounds in N·m.
 
-    ``lead_att`` (s), ``q_cutoff`` (Hz) and ``rho`` are the learning's lead, Q filter and
-    rate ratio (:func:`sliding_ilc_update`); lead 0, cut-off 0 and ρ = 1 give the thesis'
-    law.
+    The defaults are the gains every gimbal task runs. ``lead_att`` (s), ``q_cutoff`` (Hz)
+    and ``rho`` are the learning's lead, Q filter and rate ratio (:func:`sliding_ilc_update`);
+    lead 0, cut-off 0 and ρ = 1 give the thesis' law.
 
-    Nominal model (the controller's own estimates): ``mass`` (kg) sets the
-    collective thrust m̂·g the gimbal tasks hold; ``ixx``, ``iyy``, ``izz`` (kg·m²) are Θ̂₁.
+    Nominal model (the controller's own estimates): ``mass`` (kg) sets the collective thrust
+    m̂·g the gimbal tasks hold; ``ixx``, ``iyy``, ``izz`` (kg·m²) are Θ̂₁. Left out (None),
+    they are the nominal model's airframe, without payload (:func:`nominal_airframe`; the
+    task loader fills them in, :meth:`task_defaults`); a task may give its own estimate.
     ``gamma_att`` is Γ of the parameter law (used only with ``parameter_learning``),
     ``theta_bound_att`` its projection bound (kg·m²).
     """
@@ -78,21 +110,35 @@ class GimbalILCGains:
     learning: bool = True
     parameter_learning: bool = False
     beta: float = field(default=1.0, metadata=bounds(lo=0.0, lo_open=True))
-    mass: float = field(default=1.121, metadata=bounds(lo=0.0, lo_open=True))
-    ixx: float = field(default=1.0e-2, metadata=bounds(lo=0.0, lo_open=True))
-    iyy: float = field(default=8.2e-3, metadata=bounds(lo=0.0, lo_open=True))
-    izz: float = field(default=1.48e-2, metadata=bounds(lo=0.0, lo_open=True))
-    alpha_att: float = field(default=6.0, metadata=bounds(lo=0.0, lo_open=True))
+    mass: float | None = field(default=None, metadata=bounds(lo=0.0, lo_open=True, doc="kg, m̂"))
+    ixx: float | None = field(default=None, metadata=bounds(lo=0.0, lo_open=True, doc="kg·m²"))
+    iyy: float | None = field(default=None, metadata=bounds(lo=0.0, lo_open=True, doc="kg·m²"))
+    izz: float | None = field(default=None, metadata=bounds(lo=0.0, lo_open=True, doc="kg·m²"))
+    alpha_att: float = field(
+        default=6.0, metadata=bounds(lo=0.0, lo_open=True, doc="1/s, roll/pitch surfaces")
+    )
     alpha_yaw: float = field(default=3.0, metadata=bounds(lo=0.0, lo_open=True))
-    l_att: float = field(default=0.06, metadata=bounds(lo=0.0))
+    l_att: float = field(default=0.06, metadata=bounds(lo=0.0, doc="N·m·s/rad"))
     l_yaw: float = field(default=0.06, metadata=bounds(lo=0.0))
-    h_bound_att: float = field(default=0.3, metadata=bounds(lo=0.0, lo_open=True))
+    h_bound_att: float = field(default=0.3, metadata=bounds(lo=0.0, lo_open=True, doc="N·m, eq. 4.14"))
     h_bound_yaw: float = field(default=0.1, metadata=bounds(lo=0.0, lo_open=True))
     gamma_att: float = field(default=1.0e-3, metadata=bounds(lo=0.0))
-    theta_bound_att: float = field(default=0.1, metadata=bounds(lo=0.0, lo_open=True))
-    lead_att: float = field(default=0.05, metadata=bounds(lo=0.0, doc="learning lead (s)"))
-    q_cutoff: float = field(default=0.8, metadata=bounds(lo=0.0, doc="Q filter (Hz), 0: off"))
-    rho: float = field(default=0.5, metadata=bounds(lo=0.0, lo_open=True, doc="learning rate ratio"))
+    theta_bound_att: float = field(default=0.1, metadata=bounds(lo=0.0, lo_open=True, doc="kg·m², eq. 4.27"))
+    lead_att: float = field(default=0.05, metadata=bounds(lo=0.0, doc="learning lead (s), ours"))
+    # ours: 2 Hz on the gimbal (the drone's position loop filters at 0.8 Hz, DroneILCGains)
+    q_cutoff: float = field(default=2.0, metadata=bounds(lo=0.0, doc="Q filter (Hz), 0: off"))
+    rho: float = field(
+        default=0.5, metadata=bounds(lo=0.0, lo_open=True, doc="learning rate ratio (ours; thesis 1)")
+    )
+
+    @classmethod
+    def task_defaults(cls, given: Mapping[str, Any], task: LawContext) -> dict[str, tuple[Any, str]]:
+        """Returns the nominal mass and inertia of the task's model, by gain, with where
+        each was read (the loader uses them where no task layer gives the gain)."""
+        frame = nominal_airframe(task.plant)
+        where = f"models/{task.plant}.xml"
+        ixx, iyy, izz = frame.inertia
+        return {"mass": (frame.mass, where), "ixx": (ixx, where), "iyy": (iyy, where), "izz": (izz, where)}
 
 
 @dataclass(frozen=True)
@@ -101,19 +147,27 @@ class DroneILCGains(GimbalILCGains):
     L in N·s/m, H bounds in N, Γ in kg²/(N·s) (Θ = mass), Θ bound in kg; ``tilt_limit``
     (rad) bounds the roll/pitch commands; ``lead_pos`` (s) is the position learning's lead.
     ``learn_attitude = false`` keeps the attitude loop pure feedback (the position loop
-    still learns)."""
+    still learns). The defaults are the gains every QDrone task runs."""
 
-    alpha_xy: float = field(default=1.0, metadata=bounds(lo=0.0, lo_open=True))
-    alpha_z: float = field(default=2.0, metadata=bounds(lo=0.0, lo_open=True))
-    l_xy: float = field(default=2.2, metadata=bounds(lo=0.0))
+    alpha_xy: float = field(default=1.0, metadata=bounds(lo=0.0, lo_open=True, doc="1/s (thesis: 1)"))
+    alpha_z: float = field(
+        default=2.0, metadata=bounds(lo=0.0, lo_open=True, doc="1/s (ours: a stiffer altitude loop)")
+    )
+    l_xy: float = field(default=2.2, metadata=bounds(lo=0.0, doc="N·s/m, feedback β·L·s and learning rate"))
     l_z: float = field(default=4.5, metadata=bounds(lo=0.0))
-    h_bound_xy: float = field(default=3.0, metadata=bounds(lo=0.0, lo_open=True))
+    h_bound_xy: float = field(default=3.0, metadata=bounds(lo=0.0, lo_open=True, doc="N, U^b of eq. 4.50"))
     h_bound_z: float = field(default=5.0, metadata=bounds(lo=0.0, lo_open=True))
-    gamma_pos: float = field(default=0.02, metadata=bounds(lo=0.0))
-    theta_bound_pos: float = field(default=3.0, metadata=bounds(lo=0.0, lo_open=True))
+    gamma_pos: float = field(default=0.02, metadata=bounds(lo=0.0, doc="Γ of Θ = mass"))
+    theta_bound_pos: float = field(
+        default=3.0, metadata=bounds(lo=0.0, lo_open=True, doc="kg, Θ^b of eq. 4.63")
+    )
     tilt_limit: float = field(default=0.35, metadata=bounds(lo=0.0, lo_open=True, hi=1.2))
-    lead_pos: float = field(default=0.3, metadata=bounds(lo=0.0, doc="learning lead (s)"))
+    lead_pos: float = field(
+        default=0.3, metadata=bounds(lo=0.0, doc="learning lead (s), ours: the thesis' law has none")
+    )
     learn_attitude: bool = True
+    # the drone filters its learning at 0.8 Hz (the gimbal's attitude loop alone: 2 Hz)
+    q_cutoff: float = field(default=0.8, metadata=bounds(lo=0.0, doc="Q filter (Hz), 0: off"))
 
 
 # policies -----------------------------------------------------------------------------
@@ -198,6 +252,7 @@ class _RotorPolicy(ILCPolicy):
         super().__init__(horizon, action_spec)
         self.gains = gains
         self.learning = gains.learning
+        self.airframe = nominal_airframe(self.plant)
         self.allocation, self.allocation_inv = nominal_mixer(self.plant)
         self._lo = [float(v) for v in self.lower]
         self._hi = [float(v) for v in self.upper]
@@ -218,12 +273,21 @@ class _RotorPolicy(ILCPolicy):
     def _loops(self) -> tuple[_SlidingILC, ...]:
         return ()
 
+    def _mass(self, g) -> float:
+        """Returns m̂ (kg): the gains' estimate, else the nominal model's."""
+        return self.airframe.mass if g.mass is None else g.mass
+
+    def _inertia(self, g) -> tuple[float, float, float]:
+        """Returns Θ̂₁ = (I_x, I_y, I_z) (kg·m²): the gains' estimates, else the model's."""
+        given = (g.ixx, g.iyy, g.izz)
+        return tuple(m if v is None else v for v, m in zip(given, self.airframe.inertia, strict=True))
+
     def _attitude_loop(self, g) -> _SlidingILC:
         param = g.parameter_learning
         zero = np.zeros(3)
         return _SlidingILC(
             self.horizon,
-            np.array([g.ixx, g.iyy, g.izz]),
+            np.array(self._inertia(g)),
             g.beta,
             np.array([g.l_att, g.l_att, g.l_yaw]),
             np.full(3, g.gamma_att) if param else zero,
@@ -250,7 +314,7 @@ class GimbalILCPolicy(_RotorPolicy):
         super().__init__(gains, horizon, action_spec)
         self.attitude = self._attitude_loop(gains)
         self._alpha = (gains.alpha_att, gains.alpha_yaw)
-        self._thrust = gains.mass * GRAVITY
+        self._thrust = self._mass(gains) * self.airframe.gravity
 
     def act(self, k, observation):
         name = type(self).__name__
@@ -284,7 +348,7 @@ class DroneILCPolicy(_RotorPolicy):
         zero = np.zeros(3)
         self.position = _SlidingILC(
             self.horizon,
-            np.full(3, g.mass),
+            np.full(3, self._mass(g)),
             g.beta,
             np.array([g.l_xy, g.l_xy, g.l_z]),
             np.full(3, g.gamma_pos) if g.parameter_learning else zero,
@@ -298,7 +362,8 @@ class DroneILCPolicy(_RotorPolicy):
         self.attitude = self._attitude_loop(g)
         self._alpha_p = (g.alpha_xy, g.alpha_xy, g.alpha_z)
         self._alpha_a = (g.alpha_att, g.alpha_att, g.alpha_yaw)
-        self._fz_min = 0.1 * g.mass * GRAVITY
+        self._fz_min = 0.1 * self._mass(g) * self.airframe.gravity
+        self._gravity = self.airframe.gravity
 
     def act(self, k, observation):
         name = type(self).__name__
@@ -312,7 +377,7 @@ class DroneILCPolicy(_RotorPolicy):
         # position loop: desired world force F (N), s = ė + α·e, Y = q̈_d + α·ė (+ g on z)
         px, py, pz = self._alpha_p
         s_p = [edx + px * ex, edy + py * ey, edz + pz * ez]
-        y_p = [ax + px * edx, ay + py * edy, az + pz * edz + GRAVITY]
+        y_p = [ax + px * edx, ay + py * edy, az + pz * edz + self._gravity]
         fx, fy, fz = self.position.control(k, s_p, y_p)
         fz = max(fz, self._fz_min)
         cy, sy = math.cos(yaw), math.sin(yaw)
