@@ -120,8 +120,9 @@ def test_every_element_is_named(name):
 def test_random_controls_run_without_warnings(name):
     model = load(name)
     data = mujoco.MjData(model)
-    key = "hover" if name in ("qdrone", "gimbal") else "home"
-    mujoco.mj_resetDataKeyframe(model, data, model.key(key).id)
+    # every plant starts from its first keyframe (the loader's default open-loop input too)
+    assert model.nkey >= 1, f"{name}: no keyframe"
+    mujoco.mj_resetDataKeyframe(model, data, 0)
     rng = np.random.default_rng(20240607)
     low, high = model.actuator_ctrlrange.T
     substeps = round(CONTROL_PERIOD[name] / model.opt.timestep)

@@ -37,7 +37,7 @@ class DisturbanceSpec:
     """One repetitive disturbance, identical in every trial.
 
     * ``input``: ``signal`` (a trajectory, actuator units) added to ``actuator``'s command
-      after the policy (and after the dead-zone inverse, before the dead-zone).
+      after the policy and after the dead-zone (the plant input, as the thesis' w_θ).
     * ``force``: world-frame force (N) on ``body``, one trajectory per axis ``x``/``y``/``z``.
     * ``payload``: ``mass`` (kg) added at ``body``'s centre of mass, unknown to controllers.
     * ``actuator_gain``: ``actuator``'s output scaled by ``scale`` (a weaker rotor).
