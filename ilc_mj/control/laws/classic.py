@@ -86,9 +86,10 @@ def adaptive_control(
     return beta * gain_l * s + h + np.einsum("...cp,...p->...c", regressor, theta)
 
 
-def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, dt: float) -> np.ndarray:
-    """Returns x ((N,) or (N, ch)) low-pass filtered along time without phase lag: a 2nd-order
-    Butterworth run forward and backward (the ILC "Q filter"). ``cutoff_hz <= 0``: x.
+def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, dt: float, order: int = 2) -> np.ndarray:
+    """Returns x ((N,) or (N, ch)) low-pass filtered along time without phase lag: a Butterworth
+    of ``order`` (default 2) run forward and backward (the ILC "Q filter"; magnitude |H|², the
+    −6 dB point at ``cutoff_hz``). ``cutoff_hz <= 0``: x.
 
     The ends are padded by scipy's default odd reflection (a few samples): constants pass
     unchanged everywhere, ramps away from the ends. (A long odd padding, which would keep
@@ -99,6 +100,14 @@ def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, dt: float) -> np.ndarray
         return x
     from scipy import signal  # imported here: scipy.signal costs ~1.7 s at start-up
 
-    b, a = signal.butter(2, min(cutoff_hz * 2.0 * dt, 0.99))
-    padlen = min(3 * max(len(a), len(b)), x.shape[0] - 1)
-    return signal.filtfilt(b, a, x, axis=0, padtype="odd", padlen=padlen)
+    if order < 1:
+        raise ValueError(f"zero_phase_lowpass: order {order!r} must be >= 1")
+    wn = min(cutoff_hz * 2.0 * dt, 0.99)
+    padlen = min(3 * (order + 1), x.shape[0] - 1)  # = 3·max(len(a), len(b)), scipy's rule
+    if order <= 2:
+        b, a = signal.butter(order, wn)
+        return signal.filtfilt(b, a, x, axis=0, padtype="odd", padlen=padlen)
+    # Above 2nd order the (b, a) polynomial form loses digits at low normalised cutoffs
+    # (order 4 at 1 Hz / 500 Hz: 5e-8 relative, order 6: 2e-4): second-order sections.
+    sos = signal.butter(order, wn, output="sos")
+    return signal.sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)
