@@ -48,7 +48,8 @@ def test_adaptive_update_and_control_shapes():
     np.testing.assert_allclose(h, 1.5)  # 2·1 = 2 clipped to 1.5
     np.testing.assert_allclose(theta, [[0.5, 2.0]] * n)
     u = laws.adaptive_control(s[0], h[0], theta[0], y[0], beta=1.0, gain_l=2.0)
-    assert u == pytest.approx(2.0 + 1.5 + 0.25 + 4.0)
+    # β·L·s + H + Y·(Θ̂ + β·Yᵀ·s): the current trial's estimate (eq. 3.49 in eq. 3.45)
+    assert u == pytest.approx(2.0 + 1.5 + (0.25 + 4.0) + (0.25 + 4.0))
 
 
 def test_converged_at_requires_staying_converged():

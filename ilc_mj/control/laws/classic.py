@@ -78,12 +78,19 @@ def adaptive_update(
 def adaptive_control(
     s: np.ndarray, h: np.ndarray, theta: np.ndarray, regressor: np.ndarray, beta: float, gain_l: float
 ) -> np.ndarray:
-    """Adaptive-type ILC input (thesis eqs. 3.45–3.46): τ = β·L·s + H + Y·Θ̂.
+    """Adaptive-type ILC input (thesis eqs. 3.45–3.46): τ = β·L·s + H + Y·Θ̂ with Θ̂ the
+    current trial's estimate Θ̂_i + β·Yᵀ·s_i (eq. 3.49), i.e. τ = β·(L + Y·Yᵀ)·s + H + Y·Θ̂_i.
+
+    ``theta`` is the stored Θ̂_i. The proof's eq. 3.54 (−β²∫sᵀ(L + βYYᵀ)s) holds only with
+    the updated estimate in the input: with Θ̂_i alone that term becomes −β²∫sᵀ(L − YYᵀ)s,
+    positive once |Y|² > L, and the law diverges from trial 2 on the rigid arm at twice the
+    thesis' speed (docs/thesis_notes.md, "Eq. 3.45").
 
     Works on one sample ((n_channels,), (n_channels,), (n_params,), (n_channels, n_params))
     or on a whole trial with a leading time axis.
     """
-    return beta * gain_l * s + h + np.einsum("...cp,...p->...c", regressor, theta)
+    y_s = np.einsum("...cp,...c->...p", regressor, s)  # Yᵀ·s
+    return beta * gain_l * s + h + np.einsum("...cp,...p->...c", regressor, theta + beta * y_s)
 
 
 def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, dt: float, order: int = 2) -> np.ndarray:
