@@ -650,7 +650,7 @@ def read_layers(name_or_path: str | Path, **overrides: Any) -> TaskLayers:
     where = _label(path)
     if path.name == DEFAULTS_FILE:
         raise ConfigError(where, "", f"a plant's {DEFAULTS_FILE} is not a task")
-    raw = read_toml(path)
+    raw = references.anchor_files(read_toml(path), path.parent)  # data files: beside the task file
     plant = overrides.get("plant", raw.get("plant"))
     if plant not in plant_names():
         raise ConfigError(where, "plant", f"unknown plant {plant!r} (known: {', '.join(plant_names())})")
@@ -660,7 +660,7 @@ def read_layers(name_or_path: str | Path, **overrides: Any) -> TaskLayers:
     shared = defaults_path(plant)
     if shared.is_file():
         shared_where = _label(shared)
-        table = read_toml(shared)
+        table = references.anchor_files(read_toml(shared), shared.parent)
         check_keys(table, _DEFAULTS_KEYS, shared_where)
         layers.append(Layer(shared_where, shared_where, table, "defaults"))
     layers.append(Layer(where, where, raw, "task"))
