@@ -1,4 +1,4 @@
-"""Command line: ``ilc-mj list | show | run | bench | compare | report``.
+"""Command line: ``ilc-mj list | show | run | bench | compare | score | report``.
 
 ``main(argv) -> int`` never lets a user error escape as a traceback: an
 :class:`~ilc_mj.errors.IlcError` (bad task file, unknown name, bad override) prints one
@@ -33,6 +33,15 @@ from ilc_mj.bench.layout import (
 )
 from ilc_mj.bench.plan import Job, plan, quick_plan
 from ilc_mj.bench.rrlog import LiveRun
+from ilc_mj.bench.score import (
+    SCORECARD_JSON,
+    SCORECARD_MD,
+    controller_name,
+    plan_score,
+    run_score,
+    scored_failures,
+    totals_table,
+)
 from ilc_mj.config import controller_overrides, describe_task, load_task, parse_set, task_names
 from ilc_mj.env import make
 from ilc_mj.errors import ConfigError, IlcError
@@ -142,6 +151,11 @@ def _open_loop_run(spec, quiet: bool) -> int:
 
 def _cmd_run(args) -> int:
     sets = parse_set(args.set or [])
+    if args.law is not None:  # any law on this task, as a controller of its own name
+        if args.controller is not None:
+            raise IlcError("give --controller (one of the task's) or --law (any law), not both")
+        args.controller = controller_name(args.law, list(load_task(args.task).controllers))
+        sets = {f"controllers.{args.controller}.law": args.law, **sets}
     if args.controller is None:
         if args.rrd or args.spawn or args.connect is not None:
             raise IlcError("--rrd / --spawn / --connect record a controller's trials; give --controller")
@@ -421,6 +435,41 @@ def _cmd_compare(args) -> int:
     return outcome.exit_code
 
 
+def _cmd_score(args) -> int:
+    """``ilc-mj score LAW``: the law on every task of its plants beside the built-in
+    controllers; a scorecard (:mod:`ilc_mj.bench.score`)."""
+    sets = parse_set(args.set or [])
+    scoring = plan_score(args.law, _split(args.tasks), args.iterations, sets, builtin=not args.alone)
+    if args.out:
+        directory = Path(args.out)
+    else:
+        stamp = new_run_id(Path("results"))
+        directory = stamp.with_name(f"score-{scoring.controller}-{stamp.name}")
+    clash = [directory / c / SUMMARY for c in scoring.jobs if (directory / c / SUMMARY).is_file()]
+    if clash or (directory / SCORECARD_JSON).is_file():
+        raise IlcError(f"{directory} already holds results; choose another --out")
+    reporter = _Reporter("score", args.quiet)
+    outcomes, card = run_score(
+        scoring,
+        directory,
+        workers=args.jobs,
+        on_start=reporter.start,
+        on_done=reporter.done,
+        on_trial=reporter.trial,
+    )
+    if card is None:
+        _report_interrupt(next(o for o in outcomes.values() if o.interrupted_by is not None))
+        return next(o.exit_code for o in outcomes.values() if o.interrupted_by is not None)
+    if args.quiet:
+        print(directory)
+    else:
+        for cond in card["conditions"]:
+            print(f"\n{cond}:")
+            print("\n".join(totals_table(card, cond)))
+        print(f"\nscorecard {directory / SCORECARD_MD} and {SCORECARD_JSON}")
+    return 1 if scored_failures(card) else 0
+
+
 def _cmd_report(args) -> int:
     """``ilc-mj report RESULTS_DIR``: rebuild report.md and every figure from saved files."""
     directory = Path(args.results)
@@ -468,6 +517,12 @@ def build_parser() -> argparse.ArgumentParser:
     p_run = sub.add_parser("run", help="run one task: open loop, or K trials of a controller")
     p_run.add_argument("task", help="catalogue name (srv02_rigid/sine) or a .toml path")
     p_run.add_argument("--controller", "-c", help="a controller configured in the task file")
+    p_run.add_argument(
+        "--law",
+        metavar="LAW",
+        help="run this law instead, with its default gains: a built-in law, an ilc_mj.laws "
+        "entry point or package.module:Name",
+    )
     p_run.add_argument("--iterations", "-k", type=int, help="number of trials (default: task's)")
     p_run.add_argument(
         "--set",
@@ -533,6 +588,35 @@ def build_parser() -> argparse.ArgumentParser:
     p_cmp.add_argument("--quiet", "-q", action="store_true", help="no progress")
     _add_sink(p_cmp, "the recording")
     p_cmp.set_defaults(func=_cmd_compare)
+
+    p_score = sub.add_parser(
+        "score",
+        help="a law (yours) on every task of its plants beside the built-in controllers: a scorecard",
+    )
+    p_score.add_argument(
+        "law", metavar="LAW", help="a built-in law, an ilc_mj.laws entry point or package.module:Name"
+    )
+    p_score.add_argument(
+        "--tasks", action="append", metavar="A,B", help="only these tasks of its plants (names or patterns)"
+    )
+    p_score.add_argument(
+        "--iterations", "-k", type=int, help="trials per run (default: each task's most, for every law)"
+    )
+    p_score.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="a gain of the scored law (gamma=2.0) or a task key for every run (horizon_steps=200)",
+    )
+    p_score.add_argument(
+        "--out", metavar="DIR", help="results directory (default results/score-<law>-<time>)"
+    )
+    p_score.add_argument(
+        "--alone", action="store_true", help="run the scored law only, not the built-in ones"
+    )
+    p_score.add_argument("--jobs", "-j", type=int, metavar="N", help="worker processes")
+    p_score.add_argument("--quiet", "-q", action="store_true", help="no progress; print only the directory")
+    p_score.set_defaults(func=_cmd_score)
 
     p_rep = sub.add_parser("report", help="rebuild report.md and figures from saved results")
     p_rep.add_argument("results", metavar="RESULTS_DIR", help="a bench or compare directory")

@@ -69,7 +69,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from ilc_mj.control.registry import LAWS
+from ilc_mj.control.registry import get_law, law_names
 from ilc_mj.env import references
 from ilc_mj.env.spec import (
     ControllerSpec,
@@ -80,7 +80,7 @@ from ilc_mj.env.spec import (
     SensingSpec,
     TaskSpec,
 )
-from ilc_mj.errors import ConfigError, UnknownTaskError
+from ilc_mj.errors import ConfigError, IlcError, UnknownTaskError
 from ilc_mj.plants import model_file, nominal_keyframe, plant_module, plant_names
 from ilc_mj.resources import tasks_dir
 from ilc_mj.schema import check_keys, from_table
@@ -362,16 +362,26 @@ def _controllers(
         if not isinstance(raw, Mapping):
             raise ConfigError(where, prefix, f"must be a table, got {raw!r}")
         law = raw.get("law")
-        if law not in LAWS:
-            close = difflib.get_close_matches(str(law), LAWS, n=3)
+        try:
+            entry = get_law(law) if isinstance(law, str) else None
+        except IlcError as err:  # a plug-in that does not load (ilc_mj/control/registry.py)
+            raise ConfigError(where, f"{prefix}.law", str(err)) from None
+        if entry is None:
+            close = difflib.get_close_matches(str(law), law_names(), n=3)
             raise ConfigError(
                 where,
                 f"{prefix}.law",
-                f"unknown law {law!r} (known: {', '.join(LAWS)}"
+                f"unknown law {law!r} (known: {', '.join(law_names())}"
                 + (f"; closest: {', '.join(close)}" if close else "")
                 + ")",
             )
-        gains_cls = LAWS[law].gains
+        if entry.plants and context.plant not in entry.plants:
+            raise ConfigError(
+                where,
+                f"{prefix}.law",
+                f"law {law!r} applies to {', '.join(entry.plants)}, not to plant {context.plant!r}",
+            )
+        gains_cls = entry.gains
         gains_table = {k: v for k, v in raw.items() if k not in _CONTROLLER_KEYS}
         origin = {k: _source(sources, (*at, k), where) for k in gains_table}
         # values the law reads from the task (its model, its dead-zone) where no layer gives them
@@ -749,7 +759,7 @@ def describe_task(spec: TaskSpec) -> str:
         ]
         width = max(len(k) for k, _ in rows)
         vwidth = max(len(v) for _, v in rows)
-        lines.append(f"[{name}] law {ctrl.law}: {LAWS[ctrl.law].summary}  ({src.get('law', '')})")
+        lines.append(f"[{name}] law {ctrl.law}: {get_law(ctrl.law).summary}  ({src.get('law', '')})")
         lines += [f"  {k:<{width}}  {v:<{vwidth}}  {src.get(k, '')}" for k, v in rows]
         lines.append(f"  {'expect':<{width}}  {expect}  ({src.get('expect', '')})")
         if ctrl.thesis:

@@ -20,6 +20,9 @@ from ilc_mj.run.results import run_stem
 #: plant (the plant registry's) whose trial is at most QUICK_MAX_STEPS control steps
 QUICK_ITERATIONS = 3
 QUICK_MAX_STEPS = 5000  # the rigid arm's 8 s (4000 steps) is in, the flexible arm's 40 s is not
+#: the report table of the catalogue's references beyond the thesis' (faster, larger,
+#: multi-sine, minimum-jerk, measured …); --quick leaves them out: it shows the thesis
+BEYOND_THESIS = "Beyond the thesis"
 
 
 @dataclass(frozen=True)
@@ -115,36 +118,48 @@ def plan(
                 wanted = [c for c in wanted if any(fnmatch.fnmatchcase(c, p) for p in controllers)]
         for name in wanted:
             overrides = controller_overrides(name, dict(sets or {}))
-            job_spec = load_task(task, **overrides) if overrides else spec
-            ctrl = job_spec.controllers[name]
-            expect = None if ctrl.expect is None else asdict(ctrl.expect)
-            jobs.append(
-                Job(
-                    task=task,
-                    controller=name,
-                    law=ctrl.law,
-                    iterations=iterations or ctrl.iterations,
-                    horizon_steps=job_spec.horizon_steps,
-                    control_timestep=job_spec.control_timestep,
-                    table=ctrl.table,
-                    baseline=ctrl.baseline,
-                    thesis=dict(ctrl.thesis),
-                    expect=expect,
-                    tolerance=ctrl.tolerance,
-                    angular=tuple(job_spec.angular),
-                    overrides=overrides,
-                )
-            )
+            jobs.append(make_job(task, name, iterations, overrides, spec if not overrides else None))
     if controllers and not jobs:
         raise ConfigError("--controllers", ",".join(controllers), "matches no controller")
     return jobs
 
 
+def make_job(
+    task: str,
+    controller: str,
+    iterations: int | None = None,
+    overrides: dict[str, Any] | None = None,
+    spec=None,
+) -> Job:
+    """Returns the job of one controller of a task loaded with ``overrides`` (task keys, as
+    ``load_task`` takes them: they may add the controller, ``controllers.<name>.law``);
+    ``iterations`` replaces the controller's own. ``spec``: the task already loaded with
+    those overrides."""
+    overrides = dict(overrides or {})
+    job_spec = spec if spec is not None else load_task(task, **overrides)
+    ctrl = job_spec.controllers[controller]
+    return Job(
+        task=task,
+        controller=controller,
+        law=ctrl.law,
+        iterations=iterations or ctrl.iterations,
+        horizon_steps=job_spec.horizon_steps,
+        control_timestep=job_spec.control_timestep,
+        table=ctrl.table,
+        baseline=ctrl.baseline,
+        thesis=dict(ctrl.thesis),
+        expect=None if ctrl.expect is None else asdict(ctrl.expect),
+        tolerance=ctrl.tolerance,
+        angular=tuple(job_spec.angular),
+        overrides=overrides,
+    )
+
+
 def quick_plan() -> list[Job]:
     """Returns the ``--quick`` jobs, a first look in well under 30 s: for every plant of the
     registry, its shortest task of at most ``QUICK_MAX_STEPS`` steps that has thesis
-    controllers (a ``table``, not a baseline), the first of them for each law, 3 iterations
-    each; longest first, as the pool runs them."""
+    controllers (a ``table`` other than ``BEYOND_THESIS``, not a baseline), the first of them
+    for each law, 3 iterations each; longest first, as the pool runs them."""
     specs = [load_task(n) for n in task_names()]
     jobs: list[Job] = []
     for plant in plant_names():
@@ -155,7 +170,7 @@ def quick_plan() -> list[Job]:
         for spec in candidates:
             first: dict[str, str] = {}  # law -> its first thesis controller
             for name, ctrl in spec.controllers.items():
-                if ctrl.table and not ctrl.baseline:
+                if ctrl.table and ctrl.table != BEYOND_THESIS and not ctrl.baseline:
                     first.setdefault(ctrl.law, name)
             if first:
                 jobs += plan([spec.name], list(first.values()), QUICK_ITERATIONS)

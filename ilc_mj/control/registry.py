@@ -2,10 +2,29 @@
 
 A law registers its frozen gains dataclass and its policy class here; adding a law
 touches its own module and one line below.
+
+Laws from other packages (your own ILC design) need no edit here: :func:`get_law` also
+finds
+
+* an entry point of the group ``ilc_mj.laws`` (``[project.entry-points."ilc_mj.laws"]``
+  in the package's pyproject.toml), by its name: ``law = "mine"`` in a task file, or
+  ``ilc-mj score mine``;
+* ``"package.module:Name"``, imported on first use (``ilc-mj score package.module:Name``).
+
+What an entry point or ``module:Name`` points at is a :class:`Law`, or a policy class (an
+:class:`~ilc_mj.control.policies.base.ILCPolicy` taking ``(gains, horizon, action_spec)``)
+with class attributes ``Gains`` (its frozen gains dataclass) and ``plants`` (the plant
+names it applies to); the first line of its docstring is its summary. A plug-in that
+cannot be imported or is malformed is a one-line :class:`~ilc_mj.errors.IlcError` naming
+the entry point, raised only when that law is looked up.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import importlib
+import importlib.metadata
 from dataclasses import dataclass
 
 from ilc_mj.control.policies.base import ILCPolicy
@@ -24,25 +43,119 @@ from ilc_mj.control.policies.quadrotor import (
     GimbalILCGains,
     GimbalILCPolicy,
 )
+from ilc_mj.errors import IlcError
+from ilc_mj.plants import plant_names
 
 
 @dataclass(frozen=True)
 class Law:
-    """A registered learning law: its gains schema, policy class and a one-line summary."""
+    """A registered learning law: its gains schema, policy class and a one-line summary.
+
+    ``plants``: the plants it applies to (a task of another plant naming it is an error;
+    ``ilc-mj score`` runs it on every task of these); empty: not declared, no check.
+    ``origin``: where it came from (empty for this package's own; an entry point, or
+    ``module:Name``)."""
 
     gains: type
     policy: type
     summary: str
+    plants: tuple[str, ...] = ()
+    origin: str = ""
 
+
+#: the plants with one actuator per tracked output (the rigid-arm laws act channel by channel)
+_ARMS = ("srv02_rigid", "srv02_flex")
 
 LAWS: dict[str, Law] = {
-    "p": Law(PGains, PTypePolicy, "P-type ILC, eq. 2.4"),
-    "pd": Law(PDGains, PDTypePolicy, "PD-type (Arimoto) ILC, eq. 3.29"),
-    "adaptive": Law(AdaptiveGains, AdaptivePolicy, "adaptive-type ILC, eqs. 3.45-3.49"),
-    "drone_ilc": Law(DroneILCGains, DroneILCPolicy, "hierarchical adaptive ILC, thesis 4.2"),
-    "gimbal_ilc": Law(GimbalILCGains, GimbalILCPolicy, "attitude-loop adaptive ILC, 4.2.1"),
-    "flexible": Law(FlexibleGains, FlexibleAdaptivePolicy, "flexible-arm adaptive ILC, §3.2.3"),
+    "p": Law(PGains, PTypePolicy, "P-type ILC, eq. 2.4", _ARMS),
+    "pd": Law(PDGains, PDTypePolicy, "PD-type (Arimoto) ILC, eq. 3.29", _ARMS),
+    "adaptive": Law(AdaptiveGains, AdaptivePolicy, "adaptive-type ILC, eqs. 3.45-3.49", _ARMS),
+    "drone_ilc": Law(DroneILCGains, DroneILCPolicy, "hierarchical adaptive ILC, thesis 4.2", ("qdrone",)),
+    "gimbal_ilc": Law(GimbalILCGains, GimbalILCPolicy, "attitude-loop adaptive ILC, 4.2.1", ("gimbal",)),
+    "flexible": Law(
+        FlexibleGains, FlexibleAdaptivePolicy, "flexible-arm adaptive ILC, §3.2.3", ("srv02_flex",)
+    ),
 }
+
+#: the entry-point group other packages register their laws in
+ENTRY_POINT_GROUP = "ilc_mj.laws"
+
+
+def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
+    """Returns the group's entry points by name, none loaded (the first of a name wins)."""
+    found: dict[str, importlib.metadata.EntryPoint] = {}
+    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        found.setdefault(ep.name, ep)
+    return found
+
+
+def law_names() -> tuple[str, ...]:
+    """Returns the names a task file may give as ``law``: this package's laws, then the
+    entry points of ``ilc_mj.laws`` (not imported); ``module:Name`` is accepted besides."""
+    return (*LAWS, *(n for n in _entry_points() if n not in LAWS))
+
+
+def as_law(obj: object, origin: str) -> Law:
+    """Returns ``obj`` as a :class:`Law`: a Law (its ``origin`` set), or a policy class with
+    ``Gains`` and ``plants``. Anything else, or a law declaring unknown plants or none, is
+    an IlcError naming ``origin``."""
+    if isinstance(obj, Law):
+        law = obj if obj.origin else dataclasses.replace(obj, origin=origin)
+    elif isinstance(obj, type) and hasattr(obj, "Gains"):
+        doc = (obj.__doc__ or obj.__name__).strip().splitlines()[0]
+        plants = getattr(obj, "plants", ())
+        if isinstance(plants, str):
+            plants = (plants,)
+        law = Law(obj.Gains, obj, doc, tuple(plants), origin)
+    else:
+        raise IlcError(
+            f"{origin}: expected an ilc_mj Law or a policy class with class attributes Gains "
+            f"and plants, got {obj!r}"
+        )
+    if not (isinstance(law.gains, type) and dataclasses.is_dataclass(law.gains)):
+        raise IlcError(f"{origin}: Gains must be a dataclass, got {law.gains!r}")
+    if not callable(law.policy):
+        raise IlcError(f"{origin}: the policy must be a class taking (gains, horizon, action_spec)")
+    known = plant_names()
+    if not law.plants or not all(isinstance(p, str) for p in law.plants):
+        raise IlcError(f"{origin}: declares no plants (plants = a tuple of {', '.join(known)})")
+    unknown = [p for p in law.plants if p not in known]
+    if unknown:
+        raise IlcError(f"{origin}: unknown plant {unknown[0]!r} (known: {', '.join(known)})")
+    return law
+
+
+def _load(ep_or_spec: importlib.metadata.EntryPoint | str, origin: str) -> Law:
+    try:
+        if isinstance(ep_or_spec, str):
+            module, _, attr = ep_or_spec.partition(":")
+            obj = importlib.import_module(module)
+            for part in attr.split("."):
+                obj = getattr(obj, part)
+        else:
+            obj = ep_or_spec.load()
+    except Exception as err:  # noqa: BLE001 - any failure of a plug-in's import is the user's to fix
+        message = str(err).splitlines()[0] if str(err) else ""
+        raise IlcError(f"{origin}: cannot load: {type(err).__name__}: {message}") from None
+    return as_law(obj, origin)
+
+
+@functools.cache
+def get_law(name: str) -> Law | None:
+    """Returns the law a task file names: this package's, an ``ilc_mj.laws`` entry point's
+    (loaded on first use) or ``module:Name``'s (imported); None if there is no such law.
+    A plug-in that fails to load raises a one-line IlcError naming it."""
+    if name in LAWS:
+        return LAWS[name]
+    if ":" in name:
+        module, _, attr = name.partition(":")
+        if not module or not attr:
+            raise IlcError(f"law {name!r}: expected package.module:Name")
+        return _load(name, f"law {name!r}")
+    ep = _entry_points().get(name)
+    if ep is None:
+        return None
+    return _load(ep, f"entry point {name!r} = {ep.value!r} (group {ENTRY_POINT_GROUP})")
 
 
 def make_policy(controller, env, horizon: int | None = None) -> ILCPolicy:
@@ -52,8 +165,10 @@ def make_policy(controller, env, horizon: int | None = None) -> ILCPolicy:
     """
     if horizon is None:
         horizon = env.task.spec.horizon_steps
-    law = LAWS[controller.law]
+    law = get_law(controller.law)
+    if law is None:
+        raise IlcError(f"unknown law {controller.law!r} (known: {', '.join(law_names())})")
     return law.policy(controller.gains, horizon, env.action_spec())
 
 
-__all__ = ["LAWS", "ILCPolicy", "Law", "make_policy"]
+__all__ = ["ENTRY_POINT_GROUP", "LAWS", "ILCPolicy", "Law", "as_law", "get_law", "law_names", "make_policy"]
