@@ -1,10 +1,13 @@
-"""Speed benchmark: one 10-trial run of a 20 s QDrone task (target: at most 15 s).
+"""Speed benchmark: one 10-trial run of a 20 s QDrone task on each trial path (target: the
+default path within 15 s).
 
     MUJOCO_GL=disable python benchmarks/bench_drone.py [task] [controller]
 
-Prints the wall time of ``run_controller`` (environment, policy and learning, 20 000
-control steps), the part of it the environment alone takes with a constant input, and
-the ratio to the 15 s target. Defaults: ``qdrone/x`` and its ``ilc`` controller.
+Prints, as JSON, the wall time of ``run_controller`` (environment, policy and learning,
+10 × 2000 control steps) on the default (fast) path and on the dm_control path, whether the
+two runs are bitwise the same, the part the dm_control environment alone takes with the
+hover input (the ``hover`` keyframe's, no policy), and the fast path's ratio to the 15 s
+target. Defaults: ``qdrone/x`` and its ``ilc`` controller.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import numpy as np
 
 import ilc_mj
 from ilc_mj.config import load_task
+from ilc_mj.plants.qdrone import hover_thrust
 from ilc_mj.run.runner import run_controller
 
 TARGET_S = 15.0
@@ -24,9 +28,9 @@ TRIALS = 10
 
 
 def env_only_seconds(spec, trials: int) -> float:
-    """Returns the seconds ``trials`` trials take with a constant hover input (no policy)."""
+    """Returns the seconds ``trials`` trials of ``env.step`` take with the hover input."""
     env = ilc_mj.make(spec)
-    hover = np.full(4, 2.7492525)
+    hover = np.full(env.physics.model.nu, hover_thrust(env.physics))
     start = time.perf_counter()
     for _ in range(trials):
         env.reset()
@@ -40,9 +44,10 @@ def main(argv: list[str] | None = None) -> int:
     task = argv[0] if argv else "qdrone/x"
     controller = argv[1] if len(argv) > 1 else "ilc"
     spec = load_task(task)
-    run = run_controller(spec, controller, iterations=TRIALS)
-    seconds = run.wall_time
+    fast = run_controller(spec, controller, iterations=TRIALS)
+    ref = run_controller(spec, controller, iterations=TRIALS, path="dm_control")
     env_s = env_only_seconds(spec, TRIALS)
+    same = all(np.array_equal(getattr(fast, k), getattr(ref, k)) for k in ("y", "u", "e"))
     print(
         json.dumps(
             {
@@ -50,15 +55,19 @@ def main(argv: list[str] | None = None) -> int:
                 "controller": controller,
                 "trials": TRIALS,
                 "trial_seconds": spec.duration,
-                "seconds": round(seconds, 2),
+                "path": fast.trial_path,
+                "seconds": round(fast.wall_time, 2),
+                "dm_control_seconds": round(ref.wall_time, 2),
+                "speedup": round(ref.wall_time / fast.wall_time, 2),
+                "bitwise_same": same,
                 "environment_only_seconds": round(env_s, 2),
                 "target_seconds": TARGET_S,
-                "ratio_to_target": round(seconds / TARGET_S, 3),
-                "converged_at": run.converged_at,
+                "ratio_to_target": round(fast.wall_time / TARGET_S, 3),
+                "converged_at": fast.converged_at,
             }
         )
     )
-    return 0 if seconds <= TARGET_S else 1
+    return 0 if fast.wall_time <= TARGET_S and same else 1
 
 
 if __name__ == "__main__":

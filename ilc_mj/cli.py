@@ -45,6 +45,7 @@ from ilc_mj.bench.score import (
 from ilc_mj.config import controller_overrides, describe_task, load_task, parse_set, task_names
 from ilc_mj.env import make
 from ilc_mj.errors import ConfigError, IlcError
+from ilc_mj.run.fast import PATHS
 from ilc_mj.run.runner import run_controller
 
 
@@ -185,7 +186,12 @@ def _cmd_run(args) -> int:
     run = None
     try:
         run = run_controller(
-            spec, args.controller, iterations, on_trial=on_trial, env=None if live is None else live.env
+            spec,
+            args.controller,
+            iterations,
+            on_trial=on_trial,
+            env=None if live is None else live.env,
+            path=args.path,
         )
     finally:
         bar.close()
@@ -351,6 +357,7 @@ def _cmd_bench(args) -> int:
         kind="bench",
         options=options,
         resume=bool(args.resume),
+        path=args.path,
         on_start=reporter.start,
         on_done=reporter.done,
         on_trial=reporter.trial,
@@ -495,6 +502,16 @@ def _add_sink(parser: argparse.ArgumentParser, what: str) -> None:
     )
 
 
+def _add_path(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--path",
+        choices=PATHS,
+        default="auto",
+        help="how trials run: the fast path where it applies (auto), the fast path or an error "
+        "(fast), or dm_control's env.step, the reference (dm_control); the run's JSON records it",
+    )
+
+
 def _last_max(run) -> str:
     scale = run.display_scale()
     return " ".join(f"{v:.3g}" for v in run.max_error[-1] * scale)
@@ -533,6 +550,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--out", help="directory for the saved run (default results/runs)")
     p_run.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     _add_sink(p_run, "a rerun recording of the run, trial by trial")
+    _add_path(p_run)
     p_run.set_defaults(func=_cmd_run)
 
     p_bench = sub.add_parser(
@@ -563,6 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_bench.add_argument(
         "--quiet", "-q", action="store_true", help="no progress; print only the results directory"
     )
+    _add_path(p_bench)
     p_bench.set_defaults(func=_cmd_bench)
 
     p_cmp = sub.add_parser("compare", help="controllers of one task: one table, one figure, one recording")

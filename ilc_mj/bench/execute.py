@@ -66,7 +66,7 @@ def _init_worker(progress=None) -> None:
 
 
 def run_job(
-    job: Job, directory: Path, figures: bool = True, on_trial: Callable | None = None
+    job: Job, directory: Path, figures: bool = True, on_trial: Callable | None = None, path: str = "auto"
 ) -> dict[str, Any]:
     """Runs one job and saves it under ``directory``; returns its summary entry.
 
@@ -79,7 +79,7 @@ def run_job(
     try:
         spec = load_task(job.task, **job.overrides)
         env = rrlog.SceneRecorder(make(spec), trials=rrlog.scene_trials(job.iterations))
-        run = run_controller(spec, job.controller, job.iterations, on_trial=on_trial, env=env)
+        run = run_controller(spec, job.controller, job.iterations, on_trial=on_trial, env=env, path=path)
         runs_dir = directory / RUNS
         if run.iterations:
             env.scene().save(runs_dir / f"{job.stem}.scene.npz")
@@ -94,11 +94,11 @@ def run_job(
         return _entry(job, "failed", f"{type(err).__name__}: {err}{loc}", time.perf_counter() - start, None)
 
 
-def _worker(job_data: dict[str, Any], directory: str, figures: bool) -> dict[str, Any]:
+def _worker(job_data: dict[str, Any], directory: str, figures: bool, path: str) -> dict[str, Any]:
     job = Job.from_dict(job_data)
     queue = _PROGRESS
     on_trial = None if queue is None else (lambda run: queue.put((job.stem, run.iterations)))
-    return run_job(job, Path(directory), figures, on_trial=on_trial)
+    return run_job(job, Path(directory), figures, on_trial=on_trial, path=path)
 
 
 def _entry(job: Job, status: str, message: str, wall: float, run) -> dict[str, Any]:
@@ -202,6 +202,7 @@ def execute(
     options: dict[str, Any] | None = None,
     figures: bool = True,
     resume: bool = False,
+    path: str = "auto",
     on_start: Callable[[list[Job], int, Path], None] | None = None,
     on_done: Callable[[dict[str, Any], int, int], None] | None = None,
     on_trial: Callable[[str, int], None] | None = None,
@@ -211,7 +212,8 @@ def execute(
     ``workers`` defaults to ``os.cpu_count()``; with one worker or one job the work runs
     in this process. ``on_start(pending jobs, workers, directory)`` is called once before the
     first job, ``on_done(entry, done, pending)`` after every job and
-    ``on_trial(stem, finished trials)`` after every trial (for progress bars).
+    ``on_trial(stem, finished trials)`` after every trial (for progress bars). ``path`` is
+    the runner's trial path (``auto``, ``fast``, ``dm_control``: :mod:`ilc_mj.run.fast`).
     ``summary.json`` is written before the first job (every job ``incomplete``), after
     every job, and at the end — also when stopped by Ctrl-C or SIGTERM.
     """
@@ -280,11 +282,11 @@ def execute(
                         if on_trial is None
                         else (lambda run, stem=job.stem: on_trial(stem, run.iterations))
                     )
-                    record(run_job(job, directory, figures, on_trial=trial_cb))
+                    record(run_job(job, directory, figures, on_trial=trial_cb, path=path))
                     if "signum" in received:  # the runner stopped at the signal
                         raise KeyboardInterrupt
             else:
-                _pool_run(pending, directory, n_workers, figures, record, on_trial)
+                _pool_run(pending, directory, n_workers, figures, record, on_trial, path)
         except KeyboardInterrupt:
             interrupted = received.get("signum", signal.SIGINT)
     with _signals_ignored():
@@ -319,6 +321,7 @@ def _pool_run(
     figures: bool,
     record: Callable[[dict[str, Any]], None],
     on_trial: Callable[[str, int], None] | None,
+    path: str = "auto",
 ) -> None:
     saved = {v: os.environ.get(v) for v in _THREAD_VARS}
     for v in _THREAD_VARS:  # inherited by the spawned workers
@@ -329,7 +332,9 @@ def _pool_run(
         max_workers=n_workers, mp_context=ctx, initializer=_init_worker, initargs=(progress,)
     )
     try:
-        futures = {executor.submit(_worker, job.to_dict(), str(directory), figures): job for job in pending}
+        futures = {
+            executor.submit(_worker, job.to_dict(), str(directory), figures, path): job for job in pending
+        }
         waiting = set(futures)
         while waiting:
             finished, waiting = wait(waiting, timeout=0.25, return_when=FIRST_COMPLETED)

@@ -266,10 +266,25 @@ class SceneRecorder:
 
     def step(self, action):
         time_step = self._env.step(action)
-        self._k += 1
-        if self._recording() and self._k % self.stride == 0 and not time_step.last():
-            self._sample()
+        self.after_step(time_step.last())
         return time_step
+
+    @property
+    def wrapped(self):
+        """Returns the environment this recorder wraps."""
+        return self._env
+
+    def watch_steps(self) -> bool:
+        """Returns whether this trial's poses are kept: the runner's fast path, which steps
+        the physics itself, then calls :meth:`after_step` after every control step."""
+        return self._recording()
+
+    def after_step(self, last: bool) -> None:
+        """Counts one control step (``last``: the trial's final one) and samples the poses
+        every ``stride`` steps, as :meth:`step` does."""
+        self._k += 1
+        if self._recording() and self._k % self.stride == 0 and not last:
+            self._sample()
 
     def poses(self, trial: int) -> TrialPoses | None:
         """Returns the poses of ``trial`` if it was kept (the running trial included)."""

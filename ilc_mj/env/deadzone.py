@@ -22,7 +22,7 @@ from ilc_mj.env.spec import DeadZoneSpec
 def deadzone(v, b_r: float, b_l: float, m_r: float, m_l: float):
     """Returns DZ(v): the actuator's output for the command v (a float for a scalar v,
     else an array; the scalar branch is the wrapper's per-step path)."""
-    if np.ndim(v) == 0:
+    if isinstance(v, float) or np.ndim(v) == 0:  # a float first: np.ndim costs ~1 µs a step
         v = float(v)
         return m_r * (v - b_r) if v >= b_r else (m_l * (v - b_l) if v <= b_l else 0.0)
     v = np.asarray(v, dtype=float)

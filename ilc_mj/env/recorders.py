@@ -43,8 +43,12 @@ class SensorRecorder:
     def sample(self) -> list[np.ndarray]:
         """Returns the signals' values at the physics' current state, in ``names`` order
         (fresh arrays: the sensor buffer changes with the next step)."""
-        data = self._physics.data.sensordata
-        return [data[i] for i in self._index]
+        return self.take(self._physics.data.sensordata)
+
+    def take(self, sensordata: np.ndarray) -> list[np.ndarray]:
+        """Returns the signals from sensordata (..., nsensordata): (..., c) each, in ``names``
+        order (the runner's fast path keeps a trial's sensordata rows and picks them once)."""
+        return [sensordata[..., i] for i in self._index]
 
 
 def make_recorder(spec: TaskSpec, physics) -> SensorRecorder | None:

@@ -17,6 +17,8 @@ bitwise-identical full physics state. ``self.random`` is never used.
 from __future__ import annotations
 
 import collections
+import math
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -27,6 +29,18 @@ from dm_control.suite import base
 from ilc_mj.env.spec import TaskSpec
 from ilc_mj.errors import ConfigError
 from ilc_mj.plants import plant_module
+
+
+class SampleGrid(NamedTuple):
+    """A task's tables on the sample grid t_k = k·Δ, k = 0 … N: what ``before_step`` and the
+    observation look up, for a caller that steps the physics itself (the runner's fast
+    path)."""
+
+    reference: np.ndarray  # (N + 1, 3, n_outputs): y_d, ẏ_d, ÿ_d
+    #: input disturbances in task order: (actuator id, (N + 1,) added to its ctrl after DZ)
+    inputs: tuple[tuple[int, np.ndarray], ...]
+    #: force disturbances in task order: (body id, (N + 1, 3) world force, xfrc_applied[:3])
+    forces: tuple[tuple[int, np.ndarray], ...]
 
 
 class TrackingTask(base.Task):
@@ -96,6 +110,17 @@ class TrackingTask(base.Task):
             )
         super().initialize_episode(physics)
 
+    def sample_grid(self, physics) -> SampleGrid:
+        """Returns the reference and disturbance tables of this task on ``physics``' model."""
+        m = physics.model.ptr
+        act = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a, _ in self._inputs]
+        body = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, d.target) for d in self._forces]
+        return SampleGrid(
+            self._ref_grid,
+            tuple(zip(act, self._input_grid, strict=True)),
+            tuple(zip(body, self._force_grid, strict=True)),
+        )
+
     def _sample(self, t: float) -> int | None:
         """Returns k with t = k·Δ (to 1e-6 Δ: float time accumulates round-off) inside the
         horizon, else None."""
@@ -129,10 +154,36 @@ class TrackingTask(base.Task):
 
     def measured_output(self, physics) -> np.ndarray:
         """Returns y as the sensors report it (encoder quantisation applied)."""
-        y = np.array(physics.outputs(), dtype=float)
-        if self._quantum is not None:
-            y = np.where(self._angular, np.round(y / self._quantum) * self._quantum, y)
-        return y
+        return self.quantise(np.array(physics.outputs(), dtype=float))
+
+    def quantise(self, y: np.ndarray) -> np.ndarray:
+        """Returns true outputs y (..., n_outputs) as the sensors report them: angular
+        channels rounded to the encoder's quantum (none without ``[sensing]``)."""
+        if self._quantum is None:
+            return y
+        return np.where(self._angular, np.round(y / self._quantum) * self._quantum, y)
+
+    @property
+    def quantised(self) -> bool:
+        """Returns whether the measured output is quantised (an encoder on angular outputs)."""
+        return self._quantum is not None and bool(self._angular.any())
+
+    def quantise_sample(self, y: list[float]) -> list[float]:
+        """Returns one sample of true outputs as :meth:`measured_output` reports it, in floats
+        (the fast path's per-step form; the same IEEE operations, np.round's half-to-even
+        and its sign of zero, non-finite values passed through)."""
+        q = self._quantum
+        if q is None:
+            return y
+        out = []
+        for v, angular in zip(y, self._angular.tolist(), strict=True):
+            x = v / q
+            if angular and math.isfinite(x):
+                v = math.copysign(float(round(x)), x) * q
+            elif angular:
+                v = x * q  # NaN stays NaN, ±inf stays ±inf, as through np.round
+            out.append(v)
+        return out
 
     def _signals(self, physics):
         """Returns (y_d, ẏ_d, ÿ_d, y, ẏ) at the physics' current time, computed once per

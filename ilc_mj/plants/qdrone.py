@@ -33,20 +33,30 @@ def build_model(options: ModelOptions = ModelOptions()) -> mujoco.MjModel:
 
 def euler_zyx(quat) -> np.ndarray:
     """Returns (roll φ, pitch θ, yaw ψ) in rad of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = (float(c) for c in quat)  # scalar math: this runs every step
+    return np.array(euler_zyx_list(quat))
+
+
+def euler_zyx_list(quat) -> list[float]:
+    """Returns :func:`euler_zyx` as a list of floats (the per-step form)."""
+    w, x, y, z = map(float, quat)  # scalar math: this runs every step
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = math.asin(min(1.0, max(-1.0, 2 * (w * y - z * x))))
     yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.array([roll, pitch, yaw])
+    return [roll, pitch, yaw]
 
 
 def euler_rates(euler, gyro) -> np.ndarray:
     """Returns (φ̇, θ̇, ψ̇) from the body angular velocity (p, q, r) (ZYX kinematics)."""
+    return np.array(euler_rates_list(euler, gyro))
+
+
+def euler_rates_list(euler, gyro) -> list[float]:
+    """Returns :func:`euler_rates` as a list of floats (the per-step form)."""
     roll, pitch = float(euler[0]), float(euler[1])
-    p, q, r = (float(c) for c in gyro)
+    p, q, r = map(float, gyro)
     sr, cr, cp = math.sin(roll), math.cos(roll), math.cos(pitch)
     lateral = q * sr + r * cr
-    return np.array([p + lateral * math.tan(pitch), q * cr - r * sr, lateral / cp])
+    return [p + lateral * math.tan(pitch), q * cr - r * sr, lateral / cp]
 
 
 def yaw_quat(yaw: float) -> np.ndarray:
@@ -101,6 +111,30 @@ class Physics(TrackingPhysics):
             "body_rates": gyro,
             "rotor_thrusts": self.rotor_thrusts(),
         }
+
+    def sample_reader(self, names: tuple[str, ...]):
+        """Returns ``read(s) -> (y, ẏ, entries)`` for ``s`` the sensordata as a list of floats:
+        the values :meth:`outputs`, :meth:`output_rates` and :meth:`state_observation` (the
+        entries ``names``) give, as float lists, from one pass over the sensors (the runner's
+        fast path reads them every control step). None if a name is not read from sensors."""
+        kinds = ("position", "velocity", "euler", "euler_rates", "body_rates")
+        if not set(names) <= set(kinds):
+            return None
+        pos, vel, quat, gyro = (
+            int(self.sensor_index((n,))[0])
+            for n in ("qdrone_position", "qdrone_velocity", "imu_orientation", "imu_gyro")
+        )
+        pick = tuple(kinds.index(n) for n in names)
+
+        def read(s: list[float]):
+            angles = euler_zyx_list(s[quat : quat + 4])
+            body = s[gyro : gyro + 3]
+            rates = euler_rates_list(angles, body)
+            p, v = s[pos : pos + 3], s[vel : vel + 3]
+            values = (p, v, angles, rates, body)
+            return p + angles[2:], v + rates[2:], tuple(values[i] for i in pick)
+
+        return read
 
 
 def hover_thrust(physics) -> float:
@@ -158,14 +192,17 @@ def mix(u, a_inv, lo, hi) -> np.ndarray:
     leaves). ``a_inv`` (4, 4) may be an array or nested lists; scalar arithmetic, because
     this runs every control step and numpy's per-call cost dominates at this size.
     """
-    u0, u1, u2, u3 = (float(v) for v in u)
+    u0, u1, u2, u3 = map(float, u)  # map and loops, not generator expressions: per-step cost
     rows = a_inv.tolist() if isinstance(a_inv, np.ndarray) else a_inv
-    lo = [float(v) for v in lo]
-    hi = [float(v) for v in hi]
+    lo = list(map(float, lo))
+    hi = list(map(float, hi))
     rest = [r[0] * u0 + r[1] * u1 + r[2] * u2 for r in rows]
     yaw = [r[3] * u3 for r in rows]
     f = [a + b for a, b in zip(rest, yaw, strict=True)]
-    if all(lo[j] <= f[j] <= hi[j] for j in range(4)):
+    for j in range(4):
+        if not lo[j] <= f[j] <= hi[j]:
+            break
+    else:
         return np.array(f)
     scale = 1.0
     for j in range(4):

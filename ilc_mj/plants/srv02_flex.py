@@ -56,13 +56,30 @@ class Physics(TrackingPhysics):
         """Returns the hub angle θ (rad)."""
         return float(self.outputs()[0])
 
+    def _tip_address(self, sensor: str) -> int:
+        """Returns the sensordata address of a tip sensor's y component (in the hub frame)."""
+        return int(self.sensor_index((sensor,))[0]) + 1
+
     def tip_deflection(self) -> float:
         """Returns the tip deflection p (m): the tip's offset from the hub's rigid line."""
-        return float(self.data.sensordata[self.sensor_index(("tip_deflection",))[0] + 1])
+        return float(self.data.sensordata[self._tip_address("tip_deflection")])
 
     def tip_deflection_rate(self) -> float:
         """Returns ṗ (m/s), relative to the rotating hub frame."""
-        return float(self.data.sensordata[self.sensor_index(("tip_deflection_rate",))[0] + 1])
+        return float(self.data.sensordata[self._tip_address("tip_deflection_rate")])
+
+    def sample_reader(self, names: tuple[str, ...]):
+        """Returns ``read(s) -> (y, ẏ, entries)`` for ``s`` the sensordata as a list of floats:
+        θ, θ̇ and the :meth:`state_observation` entries ``names`` (``tip_deflection``,
+        ``tip_deflection_rate``) as float lists, by address (the runner's fast path reads
+        them every control step). None for any other entry."""
+        tips = ("tip_deflection", "tip_deflection_rate")
+        if not set(names) <= set(tips):
+            return None
+        (out,), (rate,) = self.sensor_index(self.OUTPUT_SENSORS), self.sensor_index(self.RATE_SENSORS)
+        out, rate = int(out), int(rate)
+        picks = tuple(self._tip_address(n) for n in names)
+        return lambda s: ([s[out]], [s[rate]], tuple([s[a]] for a in picks))
 
     def flex_angles(self) -> np.ndarray:
         """Returns the hinge angles of the link, (N,) rad."""

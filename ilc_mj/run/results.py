@@ -74,7 +74,10 @@ class Run:
 
     ``status`` is ``"complete"``, ``"interrupted"`` (stopped by the user; the finished
     trials are kept) or ``"diverged"`` (``message`` says where); arrays hold only the
-    finished trials. ``tolerance`` (output units) defines ``converged_at``.
+    finished trials. ``tolerance`` (output units) defines ``converged_at``. ``trial_path``
+    says how the trials ran (:mod:`ilc_mj.run.fast`): ``dm_control`` (the environment's
+    ``step``), ``fast:rollout`` (one ``mujoco.rollout`` per trial), ``fast:lean`` (the lean
+    loop) or ``fast:lean+rollout`` (both ran).
     """
 
     task: str
@@ -96,6 +99,7 @@ class Run:
     requested_iterations: int = 0
     wall_time: float = 0.0
     gains: dict[str, Any] = field(default_factory=dict)
+    trial_path: str = ""
 
     @property
     def iterations(self) -> int:
@@ -154,6 +158,7 @@ class Run:
             "tolerance": self.tolerance,
             "converged_at": self.converged_at,
             "wall_time_s": round(self.wall_time, 3),
+            "trial_path": self.trial_path,
             "metrics": {
                 "max_abs_error": self.max_error.tolist(),
                 "rms_error": self.rms_error.tolist(),
@@ -206,6 +211,7 @@ class Run:
             requested_iterations=summary["requested_iterations"],
             wall_time=summary["wall_time_s"],
             gains=summary["gains"],
+            trial_path=summary.get("trial_path", ""),
         )
 
 

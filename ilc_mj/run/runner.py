@@ -9,6 +9,13 @@ policy's signals (``signal_names()`` / ``last_signals``) and those of a ``record
 A policy with ``end_trial()`` (every :class:`~ilc_mj.control.policies.base.ILCPolicy`) learns
 from the finished trial before the next reset.
 
+Two paths (``path=``): ``"dm_control"`` steps the environment (``env.step`` per control
+step, the reference); ``"fast"`` runs the same trials without TimeStep or observation dicts
+(:mod:`ilc_mj.run.fast`: one ``mujoco.rollout`` call per trial for a feed-forward law, a
+lean loop for a feedback law), bitwise the same; ``"auto"`` (the default) takes the fast
+path where it applies (an :class:`~ilc_mj.control.policies.base.ILCPolicy` on a tracking
+environment) and the dm_control path otherwise. ``run.trial_path`` says which ran.
+
 Failure handling: a MuJoCo warning (dm_control's ``PhysicsError``), a non-finite
 observation or an output beyond ``divergence_limit`` ends the run with status
 ``"diverged"``; Ctrl-C ends it with status ``"interrupted"``. Either way the finished
@@ -27,6 +34,8 @@ from dm_control.rl import control
 from ilc_mj.control.registry import make_policy
 from ilc_mj.env import make
 from ilc_mj.env.recorders import make_recorder
+from ilc_mj.errors import IlcError
+from ilc_mj.run.fast import PATHS, NotFast, check_outputs, plan_fast
 from ilc_mj.run.results import Run
 
 
@@ -78,18 +87,19 @@ def _trial(
     out["t"] = np.asarray(rows["t"], dtype=float)
     if has_out:
         y = out["y"]
-        bad = ~np.isfinite(y) | (np.abs(y) > limit)
-        final = _as_vector(time_step.observation[out_key])
-        if np.any(bad):
-            k = int(np.flatnonzero(np.any(bad, axis=1))[0])
-            raise FloatingPointError(f"output {y[k].tolist()} at step {k}")
-        if not np.all(np.isfinite(final)):
-            raise FloatingPointError(f"output {final.tolist()} at the end of the trial")
+        check_outputs(y, _as_vector(time_step.observation[out_key]), limit)
         if not has_ref:
             out["y_d"] = np.zeros_like(y)
         if not has_err:
             out["e"] = out["y_d"] - y
     return out, {k: np.asarray(v, dtype=float).reshape(len(v), -1) for k, v in signals.items()}
+
+
+def _trial_path(fast: bool, loops: list[str]) -> str:
+    """Returns ``Run.trial_path``: ``dm_control``, or ``fast:`` and the loops that ran."""
+    if not fast:
+        return "dm_control"
+    return "fast:" + "+".join(sorted(set(loops))) if loops else "fast"
 
 
 def run_trials(
@@ -109,12 +119,15 @@ def run_trials(
     divergence_limit: float = 1e6,
     on_trial: Callable[[Run], None] | None = None,
     recorder=None,
+    path: str = "auto",
 ) -> Run:
     """Runs ``iterations`` trials and returns the :class:`Run`.
 
     ``horizon`` (control steps per trial) defaults to the policy's. ``on_trial`` is
     called with the run so far after every finished trial (progress, live tables).
-    ``recorder`` (``names``, ``sample()``) adds its signals to the policy's.
+    ``recorder`` (``names``, ``sample()``) adds its signals to the policy's. ``path``:
+    ``"auto"``, ``"fast"`` (an IlcError when the fast path does not apply, saying why) or
+    ``"dm_control"`` (the module docstring).
     """
     if horizon is None:
         horizon = getattr(policy, "horizon", None)
@@ -126,6 +139,18 @@ def run_trials(
     if clash:
         raise ValueError(f"run_trials: the policy and the recorder both record {', '.join(clash)}")
     signal_names = policy_signals + extra
+    if path not in PATHS:
+        raise IlcError(f"path {path!r}: expected one of {', '.join(PATHS)}")
+    fast = None
+    if path != "dm_control":
+        try:
+            if keys != ("reference", "output", "error"):
+                raise NotFast(f"observation keys {keys} are not the tracking task's")
+            fast = plan_fast(env, policy, horizon, recorder, divergence_limit)
+        except NotFast as why:
+            if path == "fast":
+                raise IlcError(f"{task or 'run'}: the fast path does not apply: {why}") from None
+    loops: list[str] = []
     per_trial: list[dict[str, np.ndarray]] = []
     per_signal: list[dict[str, np.ndarray]] = []
     status, message = "complete", ""
@@ -162,11 +187,16 @@ def run_trials(
             message=message,
             requested_iterations=iterations,
             wall_time=time.perf_counter() - start,
+            trial_path=_trial_path(fast is not None, loops),
         )
 
     for i in range(1, iterations + 1):
         try:
-            rows, signals = _trial(env, policy, horizon, keys, divergence_limit, policy_signals, recorder)
+            if fast is None:
+                rows, signals = _trial(env, policy, horizon, keys, divergence_limit, policy_signals, recorder)
+            else:
+                rows, signals, loop = fast.trial()
+                loops.append(loop)
         except (control.PhysicsError, FloatingPointError) as err:
             status, message = "diverged", f"trial {i} diverged: {err}"
             break
@@ -189,9 +219,11 @@ def run_controller(
     iterations: int | None = None,
     on_trial: Callable[[Run], None] | None = None,
     env=None,
+    path: str = "auto",
 ) -> Run:
     """Runs the task's configured controller ``controller`` (a ``[controllers.*]`` name),
-    recording the sensors the task's plant declares (:func:`ilc_mj.env.recorders.make_recorder`)."""
+    recording the sensors the task's plant declares (:func:`ilc_mj.env.recorders.make_recorder`);
+    ``path`` as in :func:`run_trials`."""
     ctrl = spec.controllers[controller]
     env = env if env is not None else make(spec)
     policy = make_policy(ctrl, env)
@@ -209,6 +241,7 @@ def run_controller(
         angular=spec.angular,
         on_trial=on_trial,
         recorder=make_recorder(spec, env.physics),
+        path=path,
     )
     run.gains = dataclasses.asdict(ctrl.gains)
     return run

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ilc_mj.control.laws import classic as laws
-from ilc_mj.control.policies.base import ILCPolicy, require
+from ilc_mj.control.policies.base import ILCPolicy, clip_like_step
 from ilc_mj.schema import bounds
 
 
@@ -59,8 +59,13 @@ class FeedforwardPolicy(ILCPolicy):
         self.gains = gains
         self.u_ff = np.zeros((self.horizon, self.n_actions))
 
-    def act(self, k, observation):
-        return self.u_ff[k], {}
+    def act_arrays(self, k, t, e, e_dot, ref_rate, ref_accel, extra):
+        if k == 0:
+            self._u_rows = self.u_ff.tolist()
+        return self._u_rows[k], ()
+
+    def planned_input(self) -> np.ndarray:
+        return clip_like_step(self.u_ff, self.lower, self.upper)
 
 
 class PTypePolicy(FeedforwardPolicy):
@@ -97,8 +102,36 @@ def desired_regressor(reference_accel: np.ndarray, reference_rate: np.ndarray) -
     return y
 
 
+def adaptive_control_sample(
+    s: list[float],
+    h: list[float],
+    theta: list[float],
+    reference_accel: list[float],
+    reference_rate: list[float],
+    beta: float,
+    gain_l: float,
+) -> list[float]:
+    """Returns :func:`~ilc_mj.control.laws.classic.adaptive_control` at one sample with the
+    :func:`desired_regressor` of (ÿ_d, ẏ_d), as floats: the same IEEE operations in the
+    same order, so bitwise the same τ (tests/test_fast_path.py checks it), without numpy's
+    per-call cost on 1–2-element arrays at every control step.
+
+    s, h, ÿ_d, ẏ_d: (n,) floats; theta (2n,): Θ̂ of sample k. With Y = [ÿ_d,c, ẏ_d,c] in
+    columns (2c, 2c+1): Θ' = Θ̂ + β·Yᵀs, τ_c = β·L·s_c + H_c + Y_c·Θ'. The einsums of the
+    law sum from 0.0 (``0.0 + …`` here: it turns −0.0 into +0.0 as they do).
+    """
+    bl = beta * gain_l
+    out = []
+    for c, (s_c, acc, rate) in enumerate(zip(s, reference_accel, reference_rate, strict=True)):
+        th_a = theta[2 * c] + beta * (0.0 + acc * s_c)
+        th_r = theta[2 * c + 1] + beta * (0.0 + rate * s_c)
+        out.append(bl * s_c + h[c] + ((0.0 + acc * th_a) + rate * th_r))
+    return out
+
+
 class AdaptivePolicy(ILCPolicy):
-    """Adaptive-type ILC: τ_i = β·L·s_i + H_i + Y·Θ̂_i, s = ė + α·e.
+    """Adaptive-type ILC: τ_i = β·L·s_i + H_i + Y·Θ̂ (:func:`~ilc_mj.control.laws.classic.adaptive_control`),
+    s = ė + α·e.
 
     Feedback acts from the first trial; H and Θ̂ (pointwise in time) are learned
     between trials with projection. Records ``s``.
@@ -110,24 +143,30 @@ class AdaptivePolicy(ILCPolicy):
         self.learning = gains.learning
         self.h = np.zeros((self.horizon, self.n_actions))
         self.theta = np.zeros((self.horizon, 2 * self.n_actions))
-        self._regressor = np.zeros((self.horizon, self.n_actions, 2 * self.n_actions))
+        # this trial's H, Θ̂ and reference as rows of floats (the per-step law is scalar)
+        self._h_rows: list = []
+        self._theta_rows: list = []
+        self._accel_rows: list = []
+        self._rate_rows: list = []
 
-    def act(self, k, observation):
-        name = type(self).__name__
-        e = require(observation, "error", name)
-        e_dot = require(observation, "error_rate", name)
-        s = laws.sliding_variable(e, e_dot, self.gains.alpha)
-        y = desired_regressor(
-            require(observation, "reference_accel", name), require(observation, "reference_rate", name)
+    def act_arrays(self, k, t, e, e_dot, ref_rate, ref_accel, extra):
+        g = self.gains
+        if k == 0:
+            self._h_rows, self._theta_rows = self.h.tolist(), self.theta.tolist()
+            self._accel_rows, self._rate_rows = [None] * self.horizon, [None] * self.horizon
+        s = [laws.sliding_variable(x, x_dot, g.alpha) for x, x_dot in zip(e, e_dot, strict=True)]
+        self._accel_rows[k] = ref_accel
+        self._rate_rows[k] = ref_rate
+        u = adaptive_control_sample(
+            s, self._h_rows[k], self._theta_rows[k], ref_accel, ref_rate, g.beta, g.gain_l
         )
-        self._regressor[k] = y
-        u = laws.adaptive_control(s, self.h[k], self.theta[k], y, self.gains.beta, self.gains.gain_l)
-        return u, {"s": s}
+        return u, (s,)
 
     def learn(self, record):
         g = self.gains
+        regressor = desired_regressor(np.array(self._accel_rows), np.array(self._rate_rows))
         self.h, self.theta = laws.adaptive_update(
-            self.h, self.theta, record["s"], self._regressor, g.beta, g.gain_l, g.h_bound, g.theta_bound
+            self.h, self.theta, record["s"], regressor, g.beta, g.gain_l, g.h_bound, g.theta_bound
         )
 
     def signal_names(self):

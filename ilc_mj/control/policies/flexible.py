@@ -64,7 +64,7 @@ from ilc_mj.control.laws.flexible import (
     tracking_torque,
     xi_step,
 )
-from ilc_mj.control.policies.base import ILCPolicy, require
+from ilc_mj.control.policies.base import ILCPolicy
 from ilc_mj.env.spec import LawContext
 from ilc_mj.schema import bounds
 
@@ -175,6 +175,8 @@ class FlexibleAdaptivePolicy(ILCPolicy):
     reference_accel, tip_deflection (p, m), tip_deflection_rate (ṗ, m/s).
     """
 
+    observes = ("tip_deflection", "tip_deflection_rate")
+
     def __init__(self, gains: FlexibleGains, horizon: int, action_spec):
         super().__init__(horizon, action_spec)
         if self.n_actions != 1:
@@ -190,6 +192,8 @@ class FlexibleAdaptivePolicy(ILCPolicy):
         self._p_dot_r = 0.0
         self._dt = 0.0
         self._t_prev = 0.0
+        self._w_theta_rows: list[float] = []  # ŵ_θ, ŵ_p of this trial as floats
+        self._w_p_rows: list[float] = []
 
     def signal_names(self):
         return ("s", "r", "u_d", "p")
@@ -202,36 +206,23 @@ class FlexibleAdaptivePolicy(ILCPolicy):
             return float(deadzone_inverse(u_d, g.oracle_b_r, g.oracle_b_l, g.oracle_m_r, g.oracle_m_l))
         return u_d
 
-    def act(self, k, observation):
+    def act_arrays(self, k, t, e, e_dot, ref_rate, ref_accel, extra):
         g = self.gains
+        (p,), (p_dot,) = extra  # tip deflection p (m), ṗ (m/s)
         if k == 0:
-            name = type(self).__name__
-            for key in (
-                "error",
-                "error_rate",
-                "reference_rate",
-                "reference_accel",
-                "tip_deflection",
-                "tip_deflection_rate",
-            ):
-                require(observation, key, name)
-            self._p_dot_r = float(observation["tip_deflection_rate"][0])  # r_i(0) = 0
-        t = float(observation["time"][0])
+            self._p_dot_r = p_dot  # r_i(0) = 0
+            self._w_theta_rows, self._w_p_rows = self.w_theta.tolist(), self.w_p.tolist()
         if k == 1 and not self._dt:
             self._dt = t - self._t_prev  # Δ, the control step (s)
         self._t_prev = t
-        e = float(observation["error"][0])
-        e_dot = float(observation["error_rate"][0])
-        th_dot_r, th_dd_r = reference_velocity(
-            e, e_dot, float(observation["reference_rate"][0]), float(observation["reference_accel"][0]), g.lam
-        )
+        e, e_dot = e[0], e_dot[0]
+        th_dot_r, th_dd_r = reference_velocity(e, e_dot, ref_rate[0], ref_accel[0], g.lam)
         s = sliding_s(e, e_dot, g.lam)
-        p = float(observation["tip_deflection"][0])
-        r = float(observation["tip_deflection_rate"][0]) - self._p_dot_r
+        r = p_dot - self._p_dot_r
         theta = self.theta
-        p_dd_r = p_reference_accel(self._p_dot_r, p, r, float(self.w_p[k]), theta, g.alpha, g.eps)
+        p_dd_r = p_reference_accel(self._p_dot_r, p, r, self._w_p_rows[k], theta, g.alpha, g.eps)
         y_theta, y_p = regressors(th_dd_r, th_dot_r, p_dd_r, self._p_dot_r, p)
-        u_d = tracking_torque(s, y_theta, theta, float(self.w_theta[k]), g.mu, g.beta)
+        u_d = tracking_torque(s, y_theta, theta, self._w_theta_rows[k], g.mu, g.beta)
         v = self._inverse(u_d)
         dt = self._dt  # 0 on the very first step of trial 1: no adaptation there
         if dt:
@@ -242,7 +233,7 @@ class FlexibleAdaptivePolicy(ILCPolicy):
             if g.inverse == "smooth":
                 v_sent = min(max(v, self._v_lo), self._v_hi)
                 self.xi = xi_step(self.xi, u_d, v_sent, s, g.gamma_dz, g.eps0, dt, g.m_min, g.m_max, g.mb_max)
-        return v, {"s": s, "r": r, "u_d": u_d, "p": p}
+        return (v,), (s, r, u_d, p)
 
     def learn(self, record):
         g = self.gains

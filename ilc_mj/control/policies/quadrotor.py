@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from ilc_mj.control.laws.hierarchical import sliding_ilc_update
-from ilc_mj.control.policies.base import ILCPolicy, require
+from ilc_mj.control.policies.base import ILCPolicy
 from ilc_mj.env.spec import LawContext
 from ilc_mj.plants import plant_module
 from ilc_mj.plants.qdrone import allocation_matrix, mix
@@ -218,9 +218,10 @@ class _SlidingILC:
         h, th = self._h_rows[k], self._theta_rows[k]
         if self._param:
             return [
-                th[c] * y[c] + (self._bl[c] + self._bg[c] * y[c] * y[c]) * s[c] + h[c] for c in range(len(s))
+                t * y_c + (bl + bg * y_c * y_c) * s_c + h_c
+                for t, y_c, bl, bg, s_c, h_c in zip(th, y, self._bl, self._bg, s, h, strict=False)
             ]
-        return [th[c] * y[c] + self._bl[c] * s[c] + h[c] for c in range(len(s))]
+        return [t * y_c + bl * s_c + h_c for t, y_c, bl, s_c, h_c in zip(th, y, self._bl, s, h, strict=False)]
 
     def learn(self) -> None:
         self.s = np.array(self._s_rows)
@@ -260,10 +261,9 @@ class _RotorPolicy(ILCPolicy):
         self._t0 = 0.0
         self.dt = 0.01  # s; replaced by the observed control period in the first trial
 
-    def _clock(self, k: int, observation) -> None:
-        """Learns the control period from the first two samples' ``time``."""
-        if k < 2 and "time" in observation:
-            t = float(observation["time"][0])
+    def _clock(self, k: int, t: float) -> None:
+        """Learns the control period from the first two samples' time t (s)."""
+        if k < 2:
             if k == 1 and t > self._t0:
                 self.dt = t - self._t0
                 for loop in self._loops():
@@ -316,18 +316,17 @@ class GimbalILCPolicy(_RotorPolicy):
         self._alpha = (gains.alpha_att, gains.alpha_yaw)
         self._thrust = self._mass(gains) * self.airframe.gravity
 
-    def act(self, k, observation):
-        name = type(self).__name__
-        self._clock(k, observation)
-        e_r, e_y = require(observation, "error", name).tolist()  # roll, yaw
-        ed_r, ed_y = require(observation, "error_rate", name).tolist()
-        acc_r, acc_y = require(observation, "reference_accel", name).tolist()
+    def act_arrays(self, k, t, e, e_dot, ref_rate, ref_accel, extra):
+        self._clock(k, t)
+        e_r, e_y = e  # roll, yaw
+        ed_r, ed_y = e_dot
+        acc_r, acc_y = ref_accel
         a_r, a_y = self._alpha
         s = [ed_r + a_r * e_r, 0.0, ed_y + a_y * e_y]
         y = [acc_r + a_r * ed_r, 0.0, acc_y + a_y * ed_y]
         tau = self.attitude.control(k, s, y)
         u = (self._thrust, tau[0], 0.0, tau[2])
-        return mix(u, self._a_inv, self._lo, self._hi), {"s": np.array((s[0], s[2]))}
+        return mix(u, self._a_inv, self._lo, self._hi), ((s[0], s[2]),)
 
     def learn(self, record):
         self.attitude.learn()
@@ -341,6 +340,7 @@ class DroneILCPolicy(_RotorPolicy):
     Records ``s`` on the output channels (x, y, z, yaw)."""
 
     plant = "qdrone"
+    observes = ("euler", "euler_rates")
 
     def __init__(self, gains: DroneILCGains, horizon: int, action_spec):
         super().__init__(gains, horizon, action_spec)
@@ -365,14 +365,12 @@ class DroneILCPolicy(_RotorPolicy):
         self._fz_min = 0.1 * self._mass(g) * self.airframe.gravity
         self._gravity = self.airframe.gravity
 
-    def act(self, k, observation):
-        name = type(self).__name__
-        self._clock(k, observation)
-        ex, ey, ez, epsi = require(observation, "error", name).tolist()  # x, y, z, yaw
-        edx, edy, edz, edpsi = require(observation, "error_rate", name).tolist()
-        ax, ay, az, apsi = require(observation, "reference_accel", name).tolist()
-        roll, pitch, yaw = require(observation, "euler", name).tolist()
-        roll_rate, pitch_rate, _ = require(observation, "euler_rates", name).tolist()
+    def act_arrays(self, k, t, e, e_dot, ref_rate, ref_accel, extra):
+        self._clock(k, t)
+        ex, ey, ez, epsi = e  # x, y, z, yaw
+        edx, edy, edz, edpsi = e_dot
+        ax, ay, az, apsi = ref_accel
+        (roll, pitch, yaw), (roll_rate, pitch_rate, _) = extra
 
         # position loop: desired world force F (N), s = ė + α·e, Y = q̈_d + α·ė (+ g on z)
         px, py, pz = self._alpha_p
@@ -398,7 +396,7 @@ class DroneILCPolicy(_RotorPolicy):
         tau = self.attitude.control(k, s_a, y_a)
 
         f = mix((thrust, tau[0], tau[1], tau[2]), self._a_inv, self._lo, self._hi)
-        return f, {"s": np.array((s_p[0], s_p[1], s_p[2], s_a[2]))}
+        return f, ((s_p[0], s_p[1], s_p[2], s_a[2]),)
 
     def learn(self, record):
         self.position.learn()
