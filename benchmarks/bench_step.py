@@ -3,14 +3,16 @@
     python benchmarks/bench_step.py [--cases TASK:CONTROLLER,...] [--horizon N] [--trials K]
                                     [--repeat R] [--scene]
 
-Per (task, controller), all measured in this run on this machine, each the best of R:
+Per (task, controller), all measured in this run on this machine as CPU time of this process
+(``time.process_time``: the time the scheduler gives other work on a shared machine is not
+counted), each the best of R:
 
 * ``raw``: a plain ``mujoco.mj_step(model, data, n_sub)`` loop over the same inputs (the
   ctrl and wind forces the fast path applied in its last trial, written as one list per
   step); ``C``: the same inputs in one ``mujoco.rollout`` call (no Python per step).
 * ``fast`` / ``dm_control``: ``run_trials(path=...)`` over K trials, µs per control step
-  inside the trials: the run's wall time less the between-trial updates, over K·N steps
-  (the reset, the recording and the run's arrays are in it).
+  inside the trials: the run's time less the between-trial updates, over K·N steps (the
+  reset, the recording and the run's arrays are in it).
 * ``update``: the policy's ``end_trial`` (the learning between trials), ms per update.
 * ``--scene``: the fast path over the controller's own number of trials K', without and
   with the bench's scene recorder (trials 1, 2 and K' kept, as ``ilc-mj bench`` runs it;
@@ -18,8 +20,8 @@ Per (task, controller), all measured in this run on this machine, each the best 
 
 Targets, as ratios to ``raw`` in the same run: feed-forward laws (the trial input fixed
 before the trial: one rollout) ≤ 1.5×, feedback laws ≤ 3×. On a machine shared with other
-work the figures are noisy: the best of R filters out a busy neighbour, and the ratio is
-the robust figure (raw and the paths are interleaved within each repeat).
+work the figures are still noisy (caches and memory bandwidth are shared): the best of R
+filters out a busy neighbour, and raw and the paths are interleaved within each repeat.
 """
 
 from __future__ import annotations
@@ -77,18 +79,18 @@ def _raw(env, n_sub: int, ctrl: np.ndarray, forces) -> float:
     m, d = env.physics.model.ptr, env.physics.data.ptr
     rows, force_rows = ctrl.tolist(), [(b, f.tolist()) for b, f in forces]
     c, x = d.ctrl, d.xfrc_applied
-    start = time.perf_counter()
+    start = time.process_time()
     if m.nu == 1 and not force_rows:  # one float per step, as the fast path writes it
         for (v,) in rows:
             c[0] = v
             mujoco.mj_step(m, d, n_sub)
-        return time.perf_counter() - start
+        return time.process_time() - start
     for k in range(len(rows)):
         c[:] = rows[k]
         for b, f in force_rows:
             x[b, :3] = f[k]
         mujoco.mj_step(m, d, n_sub)
-    return time.perf_counter() - start
+    return time.process_time() - start
 
 
 def _raw_c(env, n_sub: int, ctrl: np.ndarray, forces, pool) -> float:
@@ -106,12 +108,12 @@ def _raw_c(env, n_sub: int, ctrl: np.ndarray, forces, pool) -> float:
     state0 = np.empty((1, mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)))
     mujoco.mj_getState(m, d, state0[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
     states, sensors = np.empty((1, steps, state0.shape[1])), np.empty((1, steps, m.nsensordata))
-    start = time.perf_counter()
+    start = time.process_time()
     pool.rollout(
         [m], [d], state0, control, control_spec=int(spec), skip_checks=True, nstep=steps,
         state=states, sensordata=sensors,
     )  # fmt: skip
-    return time.perf_counter() - start
+    return time.process_time() - start
 
 
 def _run(spec, controller: str, trials: int, path: str, scene: bool = False):
@@ -124,16 +126,16 @@ def _run(spec, controller: str, trials: int, path: str, scene: bool = False):
     spent = [0.0, 0]
 
     def timed_end_trial():
-        start = time.perf_counter()
+        start = time.process_time()
         learn()
-        spent[0] += time.perf_counter() - start
+        spent[0] += time.process_time() - start
         spent[1] += 1
 
     policy.end_trial = timed_end_trial
-    run = run_trials(
-        env, policy, trials, outputs=spec.outputs, recorder=make_recorder(spec, env.physics), path=path
-    )
-    return run, run.wall_time - spent[0], spent[0], spent[1]
+    recorder = make_recorder(spec, env.physics)
+    start = time.process_time()
+    run = run_trials(env, policy, trials, outputs=spec.outputs, recorder=recorder, path=path)
+    return run, time.process_time() - start - spent[0], spent[0], spent[1]
 
 
 def measure(case: str, horizon: int | None, trials: int, repeat: int, scene: bool, pool) -> dict:
@@ -196,7 +198,7 @@ def main() -> int:
             for c in args.cases.split(",")
         ]
     print(
-        f"µs per control step, best of {args.repeat} runs of {args.trials} trials; "
+        f"µs (CPU) per control step, best of {args.repeat} runs of {args.trials} trials; "
         f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at the end"
     )
     head = (

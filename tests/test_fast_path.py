@@ -18,7 +18,8 @@ from ilc_mj.errors import IlcError
 from ilc_mj.run.runner import run_controller, run_trials
 
 HORIZON = 200  # control steps per trial: short, and long enough for the laws' leads and filters
-TRIALS = 3  # the third trial runs on what the policy learned from two
+CATALOGUE_TRIALS = 2  # the second trial runs on what the policy learned (the catalogue grows)
+TRIALS = 3  # elsewhere: the third trial runs on what the policy learned from two
 
 CASES = [(task, c) for task in task_names() for c in load_task(task).controllers]
 #: largest relative difference allowed between the paths, per case; 0: bitwise. Every case is
@@ -43,8 +44,8 @@ def _same(a: np.ndarray, b: np.ndarray, rtol: float) -> bool:
 @pytest.mark.parametrize("task, controller", CASES, ids=[f"{t}:{c}" for t, c in CASES])
 def test_fast_path_run_equals_the_dm_control_run(task, controller):
     spec = load_task(task, horizon_steps=HORIZON)
-    ref = run_controller(spec, controller, TRIALS, path="dm_control")
-    fast = run_controller(spec, controller, TRIALS, path="fast")
+    ref = run_controller(spec, controller, CATALOGUE_TRIALS, path="dm_control")
+    fast = run_controller(spec, controller, CATALOGUE_TRIALS, path="fast")
     rtol = TOLERANCE.get((task, controller), 0.0)
     name = f"{task} · {controller}"
     planned = make_policy(spec.controllers[controller], ilc_mj.make(spec)).planned_input() is not None

@@ -44,6 +44,8 @@ checked for non-finite or runaway values after the trial.
 
 from __future__ import annotations
 
+import gc
+
 import mujoco
 import numpy as np
 from dm_control.rl import control
@@ -230,6 +232,11 @@ class FastTrials:
         t_rows: list = [None] * n
         s_rows: list = [None] * n if keep_sensors else []
         last = self._task.spec.horizon_steps - 1  # where dm_control's episode ends
+        # The loop keeps a few small lists per step alive in the rows: the cyclic garbage
+        # collector would traverse them again and again (5–10 % of the loop); it has
+        # nothing to find in them, so it waits until the trial is over.
+        collecting = gc.isenabled()
+        gc.disable()
         try:
             for k in range(n):
                 s = sensordata.tolist()
@@ -270,6 +277,9 @@ class FastTrials:
         except (ValueError, ArithmeticError):
             self._check_warnings()  # a policy that failed on a state MuJoCo flagged
             raise
+        finally:
+            if collecting:
+                gc.enable()
         self._check_warnings()
         y = stack_rows(y_rows, n)
         check_outputs(y, self._final_output(), self._limit)
