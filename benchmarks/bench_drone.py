@@ -7,7 +7,9 @@ Prints, as JSON, the wall time of ``run_controller`` (environment, policy and le
 10 × 2000 control steps) on the default (fast) path and on the dm_control path, whether the
 two runs are bitwise the same, the part the dm_control environment alone takes with the
 hover input (the ``hover`` keyframe's, no policy), and the fast path's ratio to the 15 s
-target. Defaults: ``qdrone/x`` and its ``ilc`` controller.
+target. A short warm-up run first keeps one-off costs (scipy's import for the Q filter,
+the nominal model) out of both. Wall-clock seconds: on a machine shared with other work
+they are noisy. Defaults: ``qdrone/x`` and its ``ilc`` controller.
 """
 
 from __future__ import annotations
@@ -44,6 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     task = argv[0] if argv else "qdrone/x"
     controller = argv[1] if len(argv) > 1 else "ilc"
     spec = load_task(task)
+    for path in ("fast", "dm_control"):  # warm-up
+        run_controller(load_task(task, horizon_steps=50), controller, iterations=2, path=path)
     fast = run_controller(spec, controller, iterations=TRIALS)
     ref = run_controller(spec, controller, iterations=TRIALS, path="dm_control")
     env_s = env_only_seconds(spec, TRIALS)
