@@ -354,6 +354,10 @@ def plan_fast(env, policy, horizon: int, recorder=None, divergence_limit: float 
     kind = type(policy)
     if kind.planned_input is ILCPolicy.planned_input and kind.act_arrays is ILCPolicy.act_arrays:
         raise NotFast(f"{kind.__name__} has no array-level step (act_arrays)")
+    if recorder is not None and not callable(getattr(recorder, "take", None)):
+        raise NotFast(
+            f"the recorder {type(recorder).__name__} cannot pick its signals from sensordata (take)"
+        )
     if policy.n_actions != base.physics.model.nu:
         raise NotFast(
             f"{kind.__name__} drives {policy.n_actions} actuators, the model has {base.physics.model.nu}"
