@@ -193,6 +193,21 @@ class Outcome:
         return 0 if all(j["status"] == "complete" for j in self.summary["jobs"]) else 1
 
 
+def _saved_entry(job_data: dict[str, Any], saved: dict[str, Any]) -> dict[str, Any]:
+    """Returns the summary entry of a job whose run is finished on disk (``saved`` is its
+    run JSON, from :func:`~ilc_mj.bench.layout.run_finished`)."""
+    stem = job_data["stem"] if "stem" in job_data else Job.from_dict(job_data).stem
+    return {
+        **job_data,
+        "stem": stem,
+        "status": saved["status"],
+        "message": saved.get("message", ""),
+        "file": f"{RUNS}/{stem}.json",
+        "converged_at": saved.get("converged_at"),
+        "wall_time_s": saved.get("wall_time_s"),
+    }
+
+
 def execute(
     jobs: Sequence[Job],
     directory: Path,
@@ -238,15 +253,7 @@ def execute(
         if saved is not None and previous.get(job.stem, {}).get("status") in FINISHED:
             entries[job.stem] = previous[job.stem]
         elif saved is not None:
-            entries[job.stem] = {
-                **job.to_dict(),
-                "stem": job.stem,
-                "status": saved["status"],
-                "message": saved.get("message", ""),
-                "file": f"{RUNS}/{job.stem}.json",
-                "converged_at": saved.get("converged_at"),
-                "wall_time_s": saved.get("wall_time_s"),
-            }
+            entries[job.stem] = _saved_entry(job.to_dict(), saved)
         else:
             entries[job.stem] = {
                 **job.to_dict(),
@@ -293,8 +300,16 @@ def execute(
         if interrupted is not None:
             clean_temporaries(directory)
             for stem, e in entries.items():
-                if e["status"] == "incomplete":
-                    entries[stem] = {**e, "message": "stopped before it finished"}
+                if e["status"] != "incomplete":
+                    continue
+                # a worker may have saved its run just before the signal, before its
+                # result reached this process: what is on disk is finished, keep it
+                saved = run_finished(directory, stem)
+                entries[stem] = (
+                    _saved_entry(e, saved)
+                    if saved is not None
+                    else {**e, "message": "stopped before it finished"}
+                )
         summary["wall_time_s"] = round(time.perf_counter() - start, 2)
         summary["finished"] = (
             None if interrupted is not None else _dt.datetime.now().isoformat(timespec="seconds")
