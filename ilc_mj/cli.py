@@ -81,6 +81,9 @@ def format_iteration_table(run) -> str:
         else (f" (tolerance {np.degrees(tol):.3g} deg)" if any(run.angular) else f" (tolerance {tol:.3g})")
     )
     lines.append(f"converged at iteration {conv}{tol_text}" if conv else f"not converged{tol_text}")
+    extra = getattr(run, "extra_experiments", 0)
+    if extra:  # probe trials of a law that measures what a model would give (model_free)
+        lines.append(f"{run.iterations} iterations + {extra} extra experiments (probe trials)")
     lines.append("* converged and stays so; < within tolerance")
     return "\n".join(lines)
 

@@ -34,6 +34,10 @@ def test_every_catalogue_task_validates(task):
     assert spec.title and spec.thesis
 
 
+#: the literature's variants every rigid-arm task runs (tasks/srv02_rigid/defaults.toml)
+VARIANT_CONTROLLERS = ["qpd", "gradient", "norm_optimal", "constrained", "inversion", "model_free"]
+
+
 def test_good_file_loads_with_defaults(tmp_path):
     path = write(tmp_path, GOOD)
     spec = load_task(path)
@@ -41,7 +45,7 @@ def test_good_file_loads_with_defaults(tmp_path):
     assert spec.controllers["pd"].gains.r == -0.12
     assert spec.deadzone is None and spec.disturbances == ()
     # a file outside the catalogue still inherits its plant's layer, tasks/srv02_rigid/defaults.toml
-    assert list(spec.controllers) == ["pd", "adaptive", "adaptive_off", "p"]
+    assert list(spec.controllers) == ["pd", "adaptive", "adaptive_off", "p", *VARIANT_CONTROLLERS]
     pd = spec.controllers["pd"]
     assert (pd.sources["gamma"], pd.sources["r"]) == (str(path), "law default")
     assert spec.controllers["adaptive"].sources["law"] == "tasks/srv02_rigid/defaults.toml"

@@ -239,7 +239,8 @@ def test_the_example_package_installs_and_scores_from_its_entry_point(tmp_path):
     assert card["origin"] == "entry point 'pq' = 'ilc_mj_example_law.law:PQPolicy' (group ilc_mj.laws)"
     assert card["plants"] == ["srv02_rigid", "srv02_flex"] and card["tasks"] == ["srv02_rigid/sine"]
     rows = card["conditions"]["nominal"]["rows"]
-    assert [r["controller"] for r in rows] == ["pq", "pd", "adaptive", "adaptive_off", "p"]
+    variants = ["qpd", "gradient", "norm_optimal", "constrained", "inversion", "model_free"]
+    assert [r["controller"] for r in rows] == ["pq", "pd", "adaptive", "adaptive_off", "p", *variants]
     mine = rows[0]
     assert mine["scored"] and mine["status"] == "complete" and mine["iterations"] == 3
     assert len(mine["error_floor"]) == 1 and mine["error_floor"][0] > 0

@@ -25,7 +25,8 @@ def results(tmp_path_factory):
 def test_report_has_a_table_per_thesis_table_with_thesis_numbers(results):
     text = (results / "report.md").read_text()
     spec = load_task("srv02_rigid/sine")
-    tables = {c.table or report.OTHER for c in spec.controllers.values()}
+    ran = ("pd", "adaptive", "adaptive_off", "p")  # the results fixture's controllers
+    tables = {spec.controllers[c].table or report.OTHER for c in ran}
     for name in tables:
         assert f"## {name}" in text, name
     assert text.index("## Table 3.2") < text.index(f"## {report.OTHER}")

@@ -78,13 +78,16 @@ def test_score_writes_a_scorecard_read_from_the_saved_runs(tmp_path):
         summary = read_summary(directory)
         assert summary["kind"] == "score" and (directory / "report.md").is_file()
         rows = card["conditions"][cond]["rows"]
-        assert [r["controller"] for r in rows] == ["adaptive_scored", "pd", "adaptive", "adaptive_off", "p"]
+        variants = ["qpd", "gradient", "norm_optimal", "constrained", "inversion", "model_free"]
+        thesis = ["adaptive_scored", "pd", "adaptive", "adaptive_off", "p"]
+        assert [r["controller"] for r in rows] == [*thesis, *variants]
         tol = load_task("srv02_rigid/sine").tolerance  # 0.6°, the task's
         for row in rows:
             run = Run.load(directory / "runs" / f"srv02_rigid_sine__{row['controller']}.json")
             assert run.t.shape[0] == 200 and row["iterations"] == run.iterations
             expected_floor = (run.max_error[-3:] * run.display_scale()).mean(axis=0)
-            np.testing.assert_allclose(row["error_floor"], expected_floor, rtol=1e-5)
+            # the scorecard rounds to 6 decimals (score.py): 5e-7 absolute for the smallest floors
+            np.testing.assert_allclose(row["error_floor"], expected_floor, rtol=1e-5, atol=5e-7)
             # every controller is scored against the task's tolerance, the built-in
             # adaptive-type one too (its own is 0.35°)
             assert row["converged_at"] == metrics.converged_at(run.max_error, tol), row["controller"]

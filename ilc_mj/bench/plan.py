@@ -23,6 +23,9 @@ QUICK_MAX_STEPS = 5000  # the rigid arm's 8 s (4000 steps) is in, the flexible a
 #: the report table of the catalogue's references beyond the thesis' (faster, larger,
 #: multi-sine, minimum-jerk, measured …); --quick leaves them out: it shows the thesis
 BEYOND_THESIS = "Beyond the thesis"
+#: the report table of the literature's ILC variants (tasks/srv02_*/defaults.toml): not the
+#: thesis' controllers either, so --quick leaves them out too
+VARIANTS = "Variants"
 
 
 @dataclass(frozen=True)
@@ -158,8 +161,9 @@ def make_job(
 def quick_plan() -> list[Job]:
     """Returns the ``--quick`` jobs, a first look in well under 30 s: for every plant of the
     registry, its shortest task of at most ``QUICK_MAX_STEPS`` steps that has thesis
-    controllers (a ``table`` other than ``BEYOND_THESIS``, not a baseline), the first of them
-    for each law, 3 iterations each; longest first, as the pool runs them."""
+    controllers (a ``table`` other than ``BEYOND_THESIS`` and ``VARIANTS``, not a
+    baseline), the first of them for each law, 3 iterations each; longest first, as the
+    pool runs them."""
     specs = [load_task(n) for n in task_names()]
     jobs: list[Job] = []
     for plant in plant_names():
@@ -170,7 +174,7 @@ def quick_plan() -> list[Job]:
         for spec in candidates:
             first: dict[str, str] = {}  # law -> its first thesis controller
             for name, ctrl in spec.controllers.items():
-                if ctrl.table and ctrl.table != BEYOND_THESIS and not ctrl.baseline:
+                if ctrl.table and ctrl.table not in (BEYOND_THESIS, VARIANTS) and not ctrl.baseline:
                     first.setdefault(ctrl.law, name)
             if first:
                 jobs += plan([spec.name], list(first.values()), QUICK_ITERATIONS)

@@ -10,6 +10,12 @@ trial 1 and at the last trial, final RMS e and max |u|, whether the task file's
 variant) per task, and the per-run figures (tracking at trials 1, 2 and last, error,
 input, recorded signals).
 
+The "Variants" table (the literature's ILC variants, ``VARIANTS``) is a section of its own,
+per plant and task: every variant beside the thesis' laws run on that task, with the extra
+(probe) experiments, whether max |e| fell monotonically, the wall time and the model's
+prediction of the first update against the observed one, and one convergence figure per
+task with a line per variant (:func:`variants_section`).
+
 The section that holds the flexible-arm runs (``FLEX_TASK``, thesis §3.4.2) also gets their
 comparison table (RMS e, RMS s and the recorded tip deflection p per variant) and Figs
 3.19–3.23 and max |p| per iteration, drawn from the saved runs (:data:`FLEX_FIGURES`).
@@ -33,6 +39,8 @@ from ilc_mj.run import metrics
 from ilc_mj.run.results import Run, atomic_write
 
 OTHER = "Other runs"
+#: the table of the literature's ILC variants (ilc_mj/control/policies/variants.py)
+VARIANTS = "Variants"
 #: the most lines a convergence figure gets before it is split per task
 MAX_VARIANTS = 8
 
@@ -216,6 +224,9 @@ def build(
             groups.setdefault(e.get("table") or OTHER, []).append((e, loaded.get(e["stem"], (None, None))[0]))
         for name in sorted(groups, key=_table_key):
             group = groups[name]
+            if name == VARIANTS:  # its own section: every variant beside the thesis' laws
+                lines += variants_section(group, entries, loaded, directory, fig_dir if figures else None)
+                continue
             header, rows = table_rows(group)
             lines += ["", f"## {name}", ""] + md_table(header, rows)
             flex = [r for _, r in group if r is not None and r.iterations and r.task == FLEX_TASK]
@@ -404,4 +415,134 @@ def flexible_arm(runs: Sequence[Run], root: Path, fig_dir: Path | None) -> list[
         )
         lines += ["", "*Tip deflection*: max \\|p\\| per iteration, every variant", ""]
         lines += [_image(path, root, f"{FLEX_TASK} tip deflection")]
+    return lines
+
+
+# --- the literature's variants -----------------------------------------------------------
+
+
+def _monotone_cell(run: Run) -> str:
+    """Returns ``yes`` when max |e| (over channels) never rose from one iteration to the
+    next, else ``no (k)`` with the first iteration k where it rose."""
+    values = run.max_error.max(axis=1)
+    rose = np.flatnonzero(np.diff(values) > 0)
+    return "yes" if rose.size == 0 else f"no ({int(rose[0]) + 2})"
+
+
+def _first_update_cell(run: Run) -> str:
+    """Returns ``predicted / observed (relative difference)`` of max |e| at iteration 2,
+    from the run's theory, or —."""
+    first = run.theory_summary().get("first_update")
+    if not first:
+        return "—"
+    pred = np.asarray(first["predicted_max_abs_error_display"])
+    obs = np.asarray(first["observed_max_abs_error_display"])
+    rel = ", ".join("—" if r is None else f"{r:+.2g}" for r in first["relative_difference"])
+    return f"{_channels(run, pred)} / {_channels(run, obs)} ({rel})"
+
+
+def variants_rows(group: Sequence[tuple[dict, Run | None]]) -> tuple[list[str], list[list[str]]]:
+    """Returns (header, rows) of one task's comparison: each run's converged-at, max |e| at
+    trial 1 and last, RMS e and max |u| at the last trial, its extra experiments, whether it
+    was monotone, its wall time, the model's convergence factor and the first update
+    predicted against observed."""
+    header = [
+        "controller",
+        "converged at",
+        "max \\|e\\| trial 1 → last",
+        "RMS e last",
+        "max \\|u\\| last",
+        "iterations + extra",
+        "monotone",
+        "wall [s]",
+        "factor (model)",
+        "first update: predicted / observed max \\|e\\|",
+    ]
+    rows = []
+    for entry, run in group:
+        row = [
+            f"{entry['controller']} ({entry.get('law', '')})"
+            + ("" if entry.get("table") == VARIANTS else ", thesis")
+        ]
+        if run is None or not run.iterations:
+            rows.append(row + ["—"] * 8 + [entry["status"]])
+            continue
+        scale = run.display_scale()
+        conv = run.converged_at
+        factor = run.theory.get("factor")
+        row += [
+            str(conv) if conv is not None else "not converged",
+            f"{_channels(run, run.max_error[0] * scale)} → {_channels(run, run.max_error[-1] * scale)}",
+            _channels(run, run.rms_error[-1] * scale),
+            ", ".join(_fmt(float(x), 3) for x in run.max_input[-1]),
+            f"{run.iterations} + {run.extra_experiments}",
+            _monotone_cell(run),
+            _fmt(run.wall_time, 3),
+            _fmt(factor, 6) if isinstance(factor, float) else "—",
+            _first_update_cell(run),
+        ]
+        rows.append(row)
+    return header, rows
+
+
+def variants_section(
+    group: Sequence[tuple[dict, Run | None]],
+    entries: Sequence[dict],
+    loaded: dict[str, tuple[Run | None, Any]],
+    root: Path,
+    fig_dir: Path | None,
+) -> list[str]:
+    """Returns the "Variants" section: per plant and task, the variants' runs beside the
+    other (thesis) runs of that task (:func:`variants_rows`) and, with ``fig_dir``, max |e|
+    per iteration with one line per variant (probe trials not counted as iterations)."""
+    lines = [
+        "",
+        f"## {VARIANTS}",
+        "",
+        "The literature's ILC variants (`ilc_mj/control/policies/variants.py`), feed-forward "
+        "from u₁ = 0, beside the thesis' laws on the same task. *iterations + extra*: learning "
+        "trials and the extra (probe) experiments a law needs (the model-free gradient: one per "
+        "update). *monotone*: max \\|e\\| never rose (else the first iteration where it did). "
+        "*factor (model)*: ‖I − GL‖₂ of the law on the controller's model; *first update*: "
+        "max \\|e\\| at iteration 2 as the model predicted it and as measured, with "
+        "(predicted − observed)/observed.",
+    ]
+    tasks: dict[str, list[tuple[dict, Run | None]]] = {}
+    for entry, run in group:
+        tasks.setdefault(entry["task"], []).append((entry, run))
+    plants: dict[str, list[str]] = {}
+    for task in tasks:
+        plants.setdefault(task.split("/")[0], []).append(task)
+    for plant in sorted(plants):
+        lines += ["", f"### {plant}"]
+        for task in sorted(plants[plant]):
+            others = [
+                (e, loaded.get(e["stem"], (None, None))[0])
+                for e in entries
+                if e["task"] == task and e.get("table") != VARIANTS
+            ]
+            header, rows = variants_rows(tasks[task] + others)
+            lines += ["", f"#### {task}", ""] + md_table(header, rows)
+            runs = [r for _, r in tasks[task] if r is not None and r.iterations]
+            if fig_dir is not None and runs:
+                path = fig_dir / f"{slug(VARIANTS)}__{slug(task)}_convergence.png"
+                labels = [
+                    r.controller + (f" (+{r.extra_experiments} probe trials)" if r.extra_experiments else "")
+                    for r in runs
+                ]
+                figs.plot_convergence(
+                    runs, path, labels=labels, title=f"{task}: the variants, max |e| per iteration"
+                )
+                lines += ["", _image(path, root, f"{task} variants convergence")]
+                links = [
+                    f"{e['controller']}: "
+                    + ", ".join(
+                        f"[{k}]({FIGURES}/{e['stem']}_{k}.png)"
+                        for k in ("tracking", "error", "input")
+                        if (fig_dir / f"{e['stem']}_{k}.png").is_file()
+                    )
+                    for e, r in tasks[task]
+                    if r is not None and r.iterations
+                ]
+                lines += ["", "Per-run figures — " + "; ".join(links)]
     return lines

@@ -43,6 +43,21 @@ from ilc_mj.control.policies.quadrotor import (
     GimbalILCGains,
     GimbalILCPolicy,
 )
+from ilc_mj.control.policies.variants import (
+    ConstrainedGains,
+    ConstrainedPolicy,
+    GradientGains,
+    GradientPolicy,
+    InversionGains,
+    InversionPolicy,
+    ModelFreeGains,
+    ModelFreePolicy,
+    NormOptimalGains,
+    NormOptimalPolicy,
+    QPDGains,
+    QPDPolicy,
+    plant_model,
+)
 from ilc_mj.errors import IlcError
 from ilc_mj.plants import plant_names
 
@@ -75,6 +90,13 @@ LAWS: dict[str, Law] = {
     "flexible": Law(
         FlexibleGains, FlexibleAdaptivePolicy, "flexible-arm adaptive ILC, §3.2.3", ("srv02_flex",)
     ),
+    # the literature's variants on the servos, feed-forward (ilc_mj/control/policies/variants.py)
+    "qpd": Law(QPDGains, QPDPolicy, "Q-filtered PD-type ILC", _ARMS),
+    "gradient": Law(GradientGains, GradientPolicy, "gradient ILC on the linearisation", _ARMS),
+    "norm_optimal": Law(NormOptimalGains, NormOptimalPolicy, "norm-optimal ILC (Riccati form)", _ARMS),
+    "constrained": Law(ConstrainedGains, ConstrainedPolicy, "norm-optimal ILC in the input range", _ARMS),
+    "inversion": Law(InversionGains, InversionPolicy, "model-inversion ILC (regularised)", _ARMS),
+    "model_free": Law(ModelFreeGains, ModelFreePolicy, "gradient ILC, Gᵀe from one probe trial", _ARMS),
 }
 
 #: the entry-point group other packages register their laws in
@@ -161,13 +183,18 @@ def get_law(name: str) -> Law | None:
 def make_policy(controller, env, horizon: int | None = None) -> ILCPolicy:
     """Returns a fresh policy for a ``ControllerSpec`` on ``env``.
 
-    ``horizon`` defaults to the task's N (``env.task.spec.horizon_steps``).
+    ``horizon`` defaults to the task's N (``env.task.spec.horizon_steps``). A policy class
+    with ``uses_plant_model = True`` also gets ``plant=``, the
+    :class:`~ilc_mj.control.policies.variants.PlantModel` of ``env`` (a copy of its MjModel,
+    the initial state, substeps, output rows and actuator range).
     """
     if horizon is None:
         horizon = env.task.spec.horizon_steps
     law = get_law(controller.law)
     if law is None:
         raise IlcError(f"unknown law {controller.law!r} (known: {', '.join(law_names())})")
+    if getattr(law.policy, "uses_plant_model", False):  # a model-based law: its own model copy
+        return law.policy(controller.gains, horizon, env.action_spec(), plant=plant_model(env))
     return law.policy(controller.gains, horizon, env.action_spec())
 
 

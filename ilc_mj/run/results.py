@@ -78,6 +78,13 @@ class Run:
     says how the trials ran (:mod:`ilc_mj.run.fast`): ``dm_control`` (the environment's
     ``step``), ``fast:rollout`` (one ``mujoco.rollout`` per trial), ``fast:lean`` (the lean
     loop) or ``fast:lean+rollout`` (both ran).
+
+    ``trial_kinds`` lists every experiment in the order it ran: ``"learn"`` (an iteration:
+    the arrays and every metric hold these only) or ``"probe"`` (an extra experiment a law
+    needs for its update, the model-free gradient's; ``probes`` holds their ``y``, ``e``,
+    ``u``, (P, N, channel)). ``theory`` is what the controller's model predicted
+    (:meth:`~ilc_mj.control.policies.variants.VariantPolicy.theory`: scalars, and
+    ``predicted_error`` (N, p), the error expected at iteration 2).
     """
 
     task: str
@@ -100,11 +107,19 @@ class Run:
     wall_time: float = 0.0
     gains: dict[str, Any] = field(default_factory=dict)
     trial_path: str = ""
+    trial_kinds: tuple[str, ...] = ()
+    probes: dict[str, np.ndarray] = field(default_factory=dict)
+    theory: dict[str, Any] = field(default_factory=dict)
 
     @property
     def iterations(self) -> int:
         """Returns the number of finished trials K."""
         return int(self.u.shape[0])
+
+    @property
+    def extra_experiments(self) -> int:
+        """Returns the number of extra (probe) experiments run beside the iterations."""
+        return sum(k == "probe" for k in self.trial_kinds)
 
     @property
     def max_error(self) -> np.ndarray:
@@ -159,6 +174,9 @@ class Run:
             "converged_at": self.converged_at,
             "wall_time_s": round(self.wall_time, 3),
             "trial_path": self.trial_path,
+            "trial_kinds": list(self.trial_kinds),
+            "extra_experiments": self.extra_experiments,
+            "theory": self.theory_summary(),
             "metrics": {
                 "max_abs_error": self.max_error.tolist(),
                 "rms_error": self.rms_error.tolist(),
@@ -167,6 +185,34 @@ class Run:
                 "max_abs_input": self.max_input.tolist(),
             },
         }
+
+    def theory_summary(self) -> dict[str, Any]:
+        """Returns the JSON-ready theory: the controller's scalars and, where it predicted
+        iteration 2 and the run has it, ``first_update``: max |e| predicted and observed
+        per channel (output and display units), their relative difference (predicted −
+        observed)/observed, ‖e_pred − e₂‖/‖e₂‖ and the observed contraction ‖e₂‖/‖e₁‖."""
+        if not self.theory:
+            return {}
+        out = {k: v for k, v in self.theory.items() if not isinstance(v, np.ndarray)}
+        pred = self.theory.get("predicted_error")
+        if isinstance(pred, np.ndarray) and self.iterations >= 2 and pred.shape == self.e[1].shape:
+            obs, scale = self.e[1], self.display_scale()
+            p_max, o_max = np.max(np.abs(pred), axis=0), np.max(np.abs(obs), axis=0)
+            o_norm, e1_norm = np.linalg.norm(obs, axis=0), np.linalg.norm(self.e[0], axis=0)
+
+            def ratio(a, b):
+                return [float(x / y) if y > 0 else None for x, y in zip(a, b, strict=True)]
+
+            out["first_update"] = {
+                "predicted_max_abs_error": p_max.tolist(),
+                "observed_max_abs_error": o_max.tolist(),
+                "predicted_max_abs_error_display": (p_max * scale).tolist(),
+                "observed_max_abs_error_display": (o_max * scale).tolist(),
+                "relative_difference": ratio(p_max - o_max, o_max),
+                "signal_relative_difference": ratio(np.linalg.norm(pred - obs, axis=0), o_norm),
+                "observed_contraction": ratio(o_norm, e1_norm),
+            }
+        return out
 
     def save(self, directory: Path, stem: str | None = None) -> Path:
         """Writes ``<stem>.npz`` then ``<stem>.json`` into ``directory``; returns the JSON path.
@@ -178,6 +224,8 @@ class Run:
         stem = stem or run_stem(self.task, self.controller)
         arrays = {"t": self.t, "y_d": self.y_d, "y": self.y, "e": self.e, "u": self.u}
         arrays.update({f"signal__{k}": v for k, v in self.signals.items()})
+        arrays.update({f"probe__{k}": v for k, v in self.probes.items()})
+        arrays.update({f"theory__{k}": v for k, v in self.theory.items() if isinstance(v, np.ndarray)})
         atomic_write(directory / f"{stem}.npz", lambda f: np.savez_compressed(f, **arrays))
         path = directory / f"{stem}.json"
         write_json(path, self.summary())
@@ -191,6 +239,9 @@ class Run:
         with np.load(path.with_suffix(".npz")) as data:
             arrays = {k: data[k] for k in data.files}
         signals = {k.removeprefix("signal__"): v for k, v in arrays.items() if k.startswith("signal__")}
+        probes = {k.removeprefix("probe__"): v for k, v in arrays.items() if k.startswith("probe__")}
+        theory = {k: v for k, v in summary.get("theory", {}).items() if k != "first_update"}
+        theory.update({k.removeprefix("theory__"): v for k, v in arrays.items() if k.startswith("theory__")})
         return cls(
             task=summary["task"],
             controller=summary["controller"],
@@ -212,6 +263,9 @@ class Run:
             wall_time=summary["wall_time_s"],
             gains=summary["gains"],
             trial_path=summary.get("trial_path", ""),
+            trial_kinds=tuple(summary.get("trial_kinds", ())),
+            probes=probes,
+            theory=theory,
         )
 
 

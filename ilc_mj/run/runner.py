@@ -7,7 +7,11 @@ policy's signals (``signal_names()`` / ``last_signals``) and those of a ``record
 (:class:`~ilc_mj.env.recorders.SensorRecorder`: sensors the plant declares), all in
 ``run.signals``.
 A policy with ``end_trial()`` (every :class:`~ilc_mj.control.policies.base.ILCPolicy`) learns
-from the finished trial before the next reset.
+from the finished trial before the next reset. A policy with ``next_trial_kind()`` may ask
+for ``"probe"`` trials, extra experiments its update needs (the model-free gradient's):
+they run between iterations, are not counted as iterations and are kept apart
+(``run.trial_kinds``, ``run.probes``); ``theory()``, where the policy has it, is saved as
+``run.theory``.
 
 Two paths (``path=``): ``"dm_control"`` steps the environment (``env.step`` per control
 step, the reference); ``"fast"`` runs the same trials without TimeStep or observation dicts
@@ -37,6 +41,12 @@ from ilc_mj.env.recorders import make_recorder
 from ilc_mj.errors import IlcError
 from ilc_mj.run.fast import PATHS, NotFast, check_outputs, plan_fast
 from ilc_mj.run.results import Run
+
+#: the kinds of trial a policy may ask for (``next_trial_kind()``): an iteration, or an
+#: extra experiment its next update needs
+TRIAL_KINDS = ("learn", "probe")
+#: the most probe trials in a row before the run stops (a policy that never learns)
+MAX_PROBES = 8
 
 
 def _as_vector(x) -> np.ndarray:
@@ -153,6 +163,8 @@ def run_trials(
     loops: list[str] = []
     per_trial: list[dict[str, np.ndarray]] = []
     per_signal: list[dict[str, np.ndarray]] = []
+    kinds: list[str] = []
+    probe_rows: list[dict[str, np.ndarray]] = []
     status, message = "complete", ""
     start = time.perf_counter()
     t_axis = np.arange(horizon) * env.control_timestep()
@@ -188,9 +200,23 @@ def run_trials(
             requested_iterations=iterations,
             wall_time=time.perf_counter() - start,
             trial_path=_trial_path(fast is not None, loops),
+            trial_kinds=tuple(kinds),
+            probes={k: np.stack([r[k] for r in probe_rows]) for k in ("y", "e", "u")} if probe_rows else {},
+            theory=dict(getattr(policy, "theory", dict)()),
         )
 
-    for i in range(1, iterations + 1):
+    # A policy may ask for probe trials between iterations (next_trial_kind() == "probe"):
+    # extra experiments its update needs, run here and kept apart from the iterations.
+    next_kind = getattr(policy, "next_trial_kind", lambda: "learn")
+    i, probes_in_a_row = 0, 0  # i: learning trials done
+    while i < iterations:
+        kind = next_kind()
+        if kind not in TRIAL_KINDS:
+            raise IlcError(f"{type(policy).__name__}: trial kind {kind!r} (known: {', '.join(TRIAL_KINDS)})")
+        probes_in_a_row = probes_in_a_row + 1 if kind == "probe" else 0
+        if probes_in_a_row > MAX_PROBES:
+            raise IlcError(f"{type(policy).__name__}: more than {MAX_PROBES} probe trials in a row")
+        label = f"trial {i + 1}" if kind == "learn" else f"probe trial after trial {i}"
         try:
             if fast is None:
                 rows, signals = _trial(env, policy, horizon, keys, divergence_limit, policy_signals, recorder)
@@ -198,17 +224,22 @@ def run_trials(
                 rows, signals, loop = fast.trial()
                 loops.append(loop)
         except (control.PhysicsError, FloatingPointError) as err:
-            status, message = "diverged", f"trial {i} diverged: {err}"
+            status, message = "diverged", f"{label} diverged: {err}"
             break
         except KeyboardInterrupt:
-            status, message = "interrupted", f"interrupted during trial {i}"
+            status, message = "interrupted", f"interrupted during {label}"
             break
-        per_trial.append(rows)
-        per_signal.append(signals)
+        kinds.append(kind)
+        if kind == "probe":
+            probe_rows.append(rows)
+        else:
+            i += 1
+            per_trial.append(rows)
+            per_signal.append(signals)
         end_trial = getattr(policy, "end_trial", None)
         if end_trial is not None and i < iterations:
             end_trial()
-        if on_trial is not None:
+        if on_trial is not None and kind == "learn":
             on_trial(build())
     return build()
 
