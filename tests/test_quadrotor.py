@@ -30,15 +30,10 @@ DRONE_TASKS = [n for n in task_names() if n.startswith("qdrone/")]
 GIMBAL_TASKS = [n for n in task_names() if n.startswith("gimbal/")]
 
 
-def _commanded(task: str) -> str:
-    """Returns the channels the task's reference moves, as letters (x, y, z; w for yaw)."""
-    spec = load_task(task)
+def _commanded(spec) -> list[int]:
+    """Returns the output channels the task's reference moves (the commanded axes)."""
     t = np.arange(spec.horizon_steps + 1) * spec.control_timestep
-    moving = [ch for ch in spec.outputs if np.ptp(spec.reference[ch].evaluate(t)) > 0]
-    return "".join("w" if ch == "yaw" else ch for ch in moving)
-
-
-COMMANDED = {task.split("/")[1]: _commanded(task) for task in DRONE_TASKS}
+    return [i for i, ch in enumerate(spec.outputs) if np.ptp(spec.reference[ch].evaluate(t)) > 0]
 
 
 @pytest.fixture(scope="module")
@@ -167,11 +162,6 @@ def test_controller_uses_its_nominal_mass_not_the_payload():
 # --------------------------------------------------------------------------- end to end
 
 
-def _channels(spec, letters: str) -> list[int]:
-    names = {"x": "x", "y": "y", "z": "z", "w": "yaw"}
-    return [spec.outputs.index(names[c]) for c in letters]
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("task", DRONE_TASKS + GIMBAL_TASKS)
 def test_ilc_converges_and_beats_the_feedback_baseline(task):
@@ -180,17 +170,16 @@ def test_ilc_converges_and_beats_the_feedback_baseline(task):
     spec = load_task(task)
     run = assert_converges(spec, "ilc", iterations=10)
     base = run_controller(spec, "feedback", iterations=1)
-    case = task.split("/")[1]
+    commanded = _commanded(spec)
+    assert commanded, f"{task}: the reference moves no channel"
     if task.startswith("gimbal/"):
-        commanded = [spec.outputs.index(case)]
-        # the other gimbal axis stays within ±0.05 rad in every trial, feedback included
-        other = 1 - commanded[0]
-        assert np.all(run.max_error[:, other] <= 0.05), (
-            f"{task}: {spec.outputs[other]} left ±0.05 rad: {run.max_error[:, other]}"
-        )
+        # an uncommanded gimbal axis stays within ±0.05 rad in every trial, feedback included
+        for other in (i for i in range(len(spec.outputs)) if i not in commanded):
+            assert np.all(run.max_error[:, other] <= 0.05), (
+                f"{task}: {spec.outputs[other]} left ±0.05 rad: {run.max_error[:, other]}"
+            )
         first = run.max_error[0, commanded]
     else:
-        commanded = _channels(spec, COMMANDED[case])
         first = base.max_error[0, commanded]
     last = run.max_error[-1]
     ratio = first / last[commanded]
