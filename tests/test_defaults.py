@@ -169,7 +169,7 @@ PERIOD = "control_timestep = 0.01"
     [
         (ILC, ILC + "gama = 1.0\n", "controllers.ilc.gama", "unknown key"),
         (ILC, ILC + "l_xy = -1.0\n", "controllers.ilc.l_xy", "must be >= 0.0, got -1.0"),
-        (ILC, ILC.replace("drone_ilc", "drone"), "controllers.ilc.law", "closest: drone_ilc"),
+        (ILC, ILC.replace("drone_ilc", "drone_il"), "controllers.ilc.law", "closest: drone_ilc"),
         (PERIOD, PERIOD + "\nhorizon = 3", "horizon", "unknown key"),
         (PERIOD, PERIOD + '\ntitle = "x"', "title", "unknown key"),
         (PERIOD, "control_timestep = -1.0", "control_timestep", "-1.0"),
@@ -290,7 +290,9 @@ def test_show_prints_every_gain_with_its_source(capsys):
     ):
         assert needle in out, needle
     lines = [line.split() for line in out.splitlines() if line.startswith("  mass ")]
-    assert len(lines) == 3 and all(line[1:] == ["1.121", "models/qdrone.xml"] for line in lines), lines
+    with_mass = [c for c in load_task("qdrone/x").controllers.values() if hasattr(c.gains, "mass")]
+    assert len(lines) == len(with_mass) >= 3, lines
+    assert all(line[1:] == ["1.121", "models/qdrone.xml"] for line in lines), lines
     assert main(["show", "qdrone/x", "--set", "controllers.ilc.l_xy=-1"]) == 2
     assert "tasks/qdrone/x.toml: controllers.ilc.l_xy: must be >= 0.0" in capsys.readouterr().err
 

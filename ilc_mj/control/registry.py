@@ -27,6 +27,20 @@ import importlib
 import importlib.metadata
 from dataclasses import dataclass
 
+from ilc_mj.control.policies.architectures import (
+    DroneGradientGains,
+    DroneInversionGains,
+    DroneNormOptimalGains,
+    DroneQPDGains,
+    GimbalGradientGains,
+    GimbalInversionGains,
+    GimbalNormOptimalGains,
+    GimbalQPDGains,
+    GradientClosedLoop,
+    InversionClosedLoop,
+    NormOptimalClosedLoop,
+    QPDClosedLoop,
+)
 from ilc_mj.control.policies.base import ILCPolicy
 from ilc_mj.control.policies.classic import (
     AdaptiveGains,
@@ -89,6 +103,27 @@ LAWS: dict[str, Law] = {
     "gimbal_ilc": Law(GimbalILCGains, GimbalILCPolicy, "attitude-loop adaptive ILC, 4.2.1", ("gimbal",)),
     "flexible": Law(
         FlexibleGains, FlexibleAdaptivePolicy, "flexible-arm adaptive ILC, §3.2.3", ("srv02_flex",)
+    ),
+    # the literature's variants on the rotorcraft's stabilising feedback (serial / parallel)
+    "drone_norm_optimal": Law(
+        DroneNormOptimalGains, NormOptimalClosedLoop, "norm-optimal ILC on the closed loop", ("qdrone",)
+    ),
+    "gimbal_norm_optimal": Law(
+        GimbalNormOptimalGains, NormOptimalClosedLoop, "norm-optimal ILC on the closed loop", ("gimbal",)
+    ),
+    "drone_qpd": Law(DroneQPDGains, QPDClosedLoop, "Q-filtered PD ILC on the reference", ("qdrone",)),
+    "gimbal_qpd": Law(GimbalQPDGains, QPDClosedLoop, "Q-filtered PD ILC on the reference", ("gimbal",)),
+    "drone_gradient": Law(
+        DroneGradientGains, GradientClosedLoop, "gradient ILC on the closed loop", ("qdrone",)
+    ),
+    "gimbal_gradient": Law(
+        GimbalGradientGains, GradientClosedLoop, "gradient ILC on the closed loop", ("gimbal",)
+    ),
+    "drone_inversion": Law(
+        DroneInversionGains, InversionClosedLoop, "model-inversion ILC on the closed loop", ("qdrone",)
+    ),
+    "gimbal_inversion": Law(
+        GimbalInversionGains, InversionClosedLoop, "model-inversion ILC on the closed loop", ("gimbal",)
     ),
     # the literature's variants on the servos, feed-forward (ilc_mj/control/policies/variants.py)
     "qpd": Law(QPDGains, QPDPolicy, "Q-filtered PD-type ILC", _ARMS),
