@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import shutil
 import signal
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -32,7 +34,7 @@ from ilc_mj.bench.layout import (
     write_recording,
 )
 from ilc_mj.bench.plan import Job, plan, quick_plan
-from ilc_mj.bench.rrlog import LiveRun
+from ilc_mj.bench.rrlog import LiveRun, input_units, with_unit
 from ilc_mj.bench.score import (
     SCORECARD_JSON,
     SCORECARD_MD,
@@ -49,43 +51,103 @@ from ilc_mj.run.fast import PATHS
 from ilc_mj.run.runner import run_controller
 
 
-def format_iteration_row(run, k: int) -> str:
-    """Returns the table row of iteration k (0-based) of a run."""
+def _terminal_width(width: int | None) -> int:
+    """The width tables must fit: ``width``, else the terminal's (80 when not a terminal)."""
+    return width if width is not None else shutil.get_terminal_size((80, 24)).columns
+
+
+def render_table(
+    header: Sequence[Sequence[str]], rows: Sequence[Sequence[str]], right: Sequence[bool], gap: int = 2
+) -> list[str]:
+    """Returns a plain-text table whose column widths come from its content, so no header
+    or cell is ever cut. ``header``: one tuple of lines per column (a two-line header:
+    ``("max|e|", "x [m]")``); ``right``: right-align that column (numbers)."""
+    depth = max(len(h) for h in header)
+    heads = [[""] * (depth - len(h)) + list(h) for h in header]
+    widths = [max([len(s) for s in h] + [len(r[i]) for r in rows]) for i, h in enumerate(heads)]
+
+    def line(cells: Sequence[str]) -> str:
+        parts = [c.rjust(w) if r else c.ljust(w) for c, w, r in zip(cells, widths, right, strict=True)]
+        return (" " * gap).join(parts).rstrip()
+
+    return [line([h[d] for h in heads]) for d in range(depth)] + [line(r) for r in rows]
+
+
+def format_iteration_row(run, k: int) -> list[str]:
+    """Returns the cells of iteration k (0-based) of a run: the iteration, max |e| and RMS e
+    per output (display units), max |u| per actuator, and the mark (``*`` converged and
+    stays so, ``<`` within tolerance)."""
     scale = run.display_scale()
-    max_e = run.max_error[k] * scale
-    rms_e = run.rms_error[k] * scale
     tol = run.tolerance
     ok = tol is not None and bool(np.all(run.max_error[k] <= tol))
     mark = "*" if run.converged_at is not None and k + 1 >= run.converged_at else ("<" if ok else "")
-    cells = " ".join(f"{v:12.4f}" for v in max_e) + " " + " ".join(f"{v:10.4f}" for v in rms_e)
-    umax = " ".join(f"{v:8.3f}" for v in run.max_input[k])
-    return f"{k + 1:4d} {cells} {umax}  {mark}"
+    return [
+        str(k + 1),
+        *(f"{v:.4f}" for v in run.max_error[k] * scale),
+        *(f"{v:.4f}" for v in run.rms_error[k] * scale),
+        *(f"{v:.3f}" for v in run.max_input[k]),
+        mark,
+    ]
 
 
-def format_iteration_table(run) -> str:
-    """Returns the per-iteration table: max |e| and RMS e (deg for angles), max |u|."""
-    units = ["deg" if a else "" for a in run.angular]
-    head = " ".join(
-        f"{'max|e| ' + o[:5] + ('[' + u + ']' if u else ''):>12}"
-        for o, u in zip(run.outputs, units, strict=True)
-    )
-    head += " " + " ".join(f"{'rms ' + o[:6]:>10}" for o in run.outputs)
-    head += " " + " ".join(f"{'max|u|':>8}" for _ in run.actuators)
-    lines = [f"iter {head}  conv"]
-    lines += [format_iteration_row(run, k) for k in range(run.iterations)]
+def format_iteration_table(run, width: int | None = None) -> str:
+    """Returns the per-iteration table: max |e| and RMS e per output (deg for angles, m
+    otherwise), max |u| per actuator (V, N), every column headed by its channel and unit.
+    When one table is wider than ``width`` (default: the terminal's), one table per
+    metric, each with the iteration and the mark."""
+    outputs = [with_unit(o, u) for o, u in zip(run.outputs, run.display_units(), strict=True)]
+    inputs = [with_unit(a, u) for a, u in zip(run.actuators, input_units(run.actuators), strict=True)]
+    groups = [("max|e|", outputs), ("RMS e", outputs), ("max|u|", inputs)]
+    header = [("iter",)] + [(m, name) for m, names in groups for name in names] + [("conv",)]
+    rows = [format_iteration_row(run, k) for k in range(run.iterations)]
+    lines = render_table(header, rows, [True] * (len(header) - 1) + [False])
+    if max(map(len, lines)) > _terminal_width(width):
+        lines, start = [], 1
+        for _, names in groups:
+            cols = [0, *range(start, start + len(names)), len(header) - 1]
+            if lines:
+                lines.append("")
+            lines += render_table(
+                [header[c] for c in cols],
+                [[r[c] for c in cols] for r in rows],
+                [True] * (len(cols) - 1) + [False],
+            )
+            start += len(names)
     conv = run.converged_at
     tol = run.tolerance
-    tol_text = (
-        ""
-        if tol is None
-        else (f" (tolerance {np.degrees(tol):.3g} deg)" if any(run.angular) else f" (tolerance {tol:.3g})")
-    )
+    tol_text = ""
+    if tol is not None:
+        scale_units = zip(run.display_scale(), run.display_units(), strict=True)
+        values = dict.fromkeys(f"{tol * s:.3g} {u}" for s, u in scale_units)
+        tol_text = f" (tolerance on max|e|: {', '.join(values)})"
     lines.append(f"converged at iteration {conv}{tol_text}" if conv else f"not converged{tol_text}")
     extra = getattr(run, "extra_experiments", 0)
     if extra:  # probe trials of a law that measures what a model would give (model_free)
         lines.append(f"{run.iterations} iterations + {extra} extra experiments (probe trials)")
     lines.append("* converged and stays so; < within tolerance")
     return "\n".join(lines)
+
+
+def format_task_list(rows: Sequence[Sequence[str]], width: int | None = None) -> str:
+    """Returns the ``ilc-mj list`` table (task, plant, horizon, thesis, controllers), its
+    widths from the content. When a row is wider than ``width`` (default: the terminal's),
+    the table keeps task, plant and horizon, and each task's thesis and controllers follow
+    it on their own lines, wrapped to the width: nothing is cut."""
+    width = _terminal_width(width)
+    header = [("task",), ("plant",), ("horizon",), ("thesis",), ("controllers",)]
+    lines = render_table(header, rows, [False] * 5)
+    if max(map(len, lines)) <= width:
+        return "\n".join(lines)
+    out = []
+    table = render_table(header[:3], [r[:3] for r in rows], [False] * 3)
+    out.append(table[0])
+    for line, r in zip(table[1:], rows, strict=True):
+        out.append(line)
+        for label, text in (("thesis", r[3]), ("controllers", r[4])):
+            out += textwrap.wrap(
+                text, width, initial_indent=f"    {label}: ", subsequent_indent=" " * (6 + len(label))
+            )
+    return "\n".join(out)
 
 
 def _cmd_list(args) -> int:
@@ -101,13 +163,7 @@ def _cmd_list(args) -> int:
                 ", ".join(spec.controllers) or "-",
             )
         )
-    widths = [
-        max(len(r[i]) for r in rows + [("task", "plant", "horizon", "thesis", "controllers")])
-        for i in range(5)
-    ]
-    header = ("task", "plant", "horizon", "thesis", "controllers")
-    for row in [header, *rows]:
-        print("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
+    print(format_task_list(rows))
     return 0
 
 

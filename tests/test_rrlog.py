@@ -1,4 +1,5 @@
-"""Rerun logging: a recording read back with rerun's own reader, the scene recorder."""
+"""Rerun logging: a recording and its blueprint read back with rerun's own reader, the
+scene recorder, and what a user sees on opening a recording (the blueprint's structure)."""
 
 import numpy as np
 import pytest
@@ -10,61 +11,242 @@ from ilc_mj.cli import main
 from ilc_mj.run.runner import run_controller
 
 TASK = "srv02_rigid/sine"
+DRONE = "qdrone/xyz"
+P = "/srv02_rigid/sine/adaptive"
 
 
 @pytest.fixture(scope="module")
 def logged(tmp_path_factory):
+    """A recording of a rigid-arm run (3 trials) and a short drone run (4 trials)."""
     spec = ilc_mj.load_task(TASK, horizon_steps=300)
     env = rrlog.SceneRecorder(ilc_mj.make(spec), trials=rrlog.scene_trials(3))
     run = run_controller(spec, "adaptive", 3, env=env)
+    dspec = ilc_mj.load_task(DRONE, horizon_steps=150)
+    denv = rrlog.SceneRecorder(ilc_mj.make(dspec), trials=rrlog.scene_trials(4))
+    drone = run_controller(dspec, "ilc", 4, env=denv)
     path = tmp_path_factory.mktemp("rrd") / "run.rrd"
-    rrlog.write_recording(path, [(run, env.scene())], "test")
-    return path, run, env
+    rrlog.write_recording(path, [(run, env.scene()), (drone, denv.scene())], "test")
+    return path, run, env, drone
 
 
-def _chunks(path, entity):
-    store = rr.chunk.RrdReader(str(path)).store()
-    return [c for c in store.stream().to_chunks() if c.entity_path == entity]
+def _chunks(path, entity=None, store=None):
+    chunks = rr.chunk.RrdReader(str(path)).store(store=store).stream().to_chunks()
+    return [c for c in chunks if entity is None or c.entity_path == entity]
+
+
+def _cell(batch, column):
+    return batch.column(column).to_pylist()[-1][0] if column in batch.schema.names else None
+
+
+def _blueprint(path):
+    """The active (last) blueprint of a recording, read with rerun's reader: its views
+    ({id: {class, name, origin, query, time_range}}), its containers and time panel."""
+    store = rr.chunk.RrdReader(str(path)).blueprints()[-1]
+    views, parts, panel = {}, {}, {}
+    for chunk in _chunks(path, store=store):
+        path_parts = chunk.entity_path.strip("/").split("/")
+        batch = chunk.to_record_batch()
+        names = set(batch.schema.names)
+        if path_parts[0] == "view":
+            v = views.setdefault(path_parts[1], {})
+            if "ViewBlueprint:class_identifier" in names:
+                v["class"] = _cell(batch, "ViewBlueprint:class_identifier")
+                v["name"] = _cell(batch, "ViewBlueprint:display_name")
+                v["origin"] = _cell(batch, "ViewBlueprint:space_origin")
+            if "ViewContents:query" in names:
+                v["query"] = batch.column("ViewContents:query").to_pylist()[-1]
+            if "TimeAxis:view_range" in names:
+                v["time_range"] = _cell(batch, "TimeAxis:view_range")
+        elif path_parts[0] == "container":
+            parts[path_parts[1]] = {n: _cell(batch, n) for n in names if n.startswith("ContainerBlueprint")}
+        elif path_parts[0] == "time_panel":
+            panel.update({n: _cell(batch, n) for n in names if "Timeline" in n or "timeline" in n})
+    return views, parts, panel
+
+
+def _static_names(path):
+    """{entity: [series names]} of every SeriesLines / SeriesPoints in the recording."""
+    out = {}
+    for chunk in _chunks(path):
+        if not chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        for col in ("SeriesLines:names", "SeriesPoints:names"):
+            if col in batch.schema.names:
+                out[chunk.entity_path] = batch.column(col).to_pylist()[-1]
+    return out
+
+
+def _resolve(view, entities):
+    """The entities a view shows: its origin joined with its ``+ $origin/...`` queries."""
+    out = []
+    for q in view.get("query") or ["$origin/**"]:
+        q = q.removeprefix("+ ").replace("$origin", view["origin"])
+        if q.endswith("/**"):
+            out += [e for e in entities if e == q[:-3] or e.startswith(q[:-2])]
+        else:
+            out += [e for e in entities if e == q]
+    return out
 
 
 def test_recording_has_the_entities_and_timelines(logged):
-    path, run, _ = logged
+    path, run, _, _ = logged
     contents = rrlog.recording_contents(path)
     assert {"iteration", "sim_time"} <= set(contents["timelines"])
-    p = "/srv02_rigid/sine/adaptive"
-    for trial in (1, 2, 3):
-        for name in ("y_d", "y", "e", "u", "s"):
-            assert f"{p}/trials/{trial:03d}/{name}" in contents["entities"], (trial, name)
-    for name in ("max_abs_error", "rms_error", "max_abs_input", "tolerance"):
-        assert f"{p}/metrics/{name}" in contents["entities"], name
-    assert f"{p}/scene/trial_001/bar" in contents["entities"]
-    assert f"{p}/scene/trial_001/bar/bar" in contents["entities"]
-    assert f"{p}/info" in contents["entities"]
-    assert rr.chunk.RrdReader(str(path)).blueprints(), "no blueprint in the file"
+    for name in ("tracking/deg", "error/deg", "input/V", "signals/s"):
+        assert f"{P}/{name}/trials" in contents["entities"], name
+    assert f"{P}/metrics" in contents["entities"]
+    assert f"{P}/scene/trials/boxes" in contents["entities"]
+    assert f"{P}/info" in contents["entities"]
+    assert f"{P}/convergence/deg/lines" in contents["entities"]
+    assert len(rr.chunk.RrdReader(str(path)).blueprints()) == 1, "a file gets one blueprint"
 
 
-def test_a_trial_is_one_chunk_of_columns_with_the_run_values(logged):
-    path, run, _ = logged
-    data = [c for c in _chunks(path, "/srv02_rigid/sine/adaptive/trials/002/y") if not c.is_static]
-    assert len(data) == 1, "a trial's series must arrive as one send_columns chunk"
+def test_a_plot_is_one_chunk_of_columns_with_the_shown_trials_values(logged):
+    path, run, _, _ = logged
+    data = [c for c in _chunks(path, f"{P}/tracking/deg/trials") if not c.is_static]
+    assert len(data) == 1, "a plot's series must arrive as one send_columns chunk"
     chunk = data[0]
     assert chunk.num_rows == run.t.shape[0]
-    assert set(chunk.timeline_names) == {"iteration", "sim_time"}
-    batch = chunk.to_record_batch()
-    values = np.array([v[0] for v in batch.column("Scalars:scalars").to_pylist()])
-    np.testing.assert_allclose(values, np.degrees(run.y[1, :, 0]))
-    assert set(batch.column("iteration").to_pylist()) == {2}
+    assert chunk.timeline_names == ["sim_time"]
+    values = np.array(chunk.to_record_batch().column("Scalars:scalars").to_pylist())
+    # columns: the reference, then trials 1, 2, 3
+    np.testing.assert_allclose(values, np.degrees(np.concatenate([run.y_d[:1], run.y])[:, :, 0]).T)
 
 
-def test_metrics_are_one_row_per_iteration(logged):
-    path, run, _ = logged
-    rows = [c for c in _chunks(path, "/srv02_rigid/sine/adaptive/metrics/max_abs_error") if not c.is_static]
+def test_series_stride_decimates_long_trials_and_keeps_short_ones():
+    assert rrlog.series_stride(300, 0.002) == 1
+    n = 20000  # a 40 s trial at 2 ms
+    m = -(-n // rrlog.series_stride(n, 0.002))
+    assert rrlog.MIN_SAMPLES <= m <= rrlog.MAX_SAMPLES
+
+
+def test_metrics_are_one_row_per_iteration_on_the_iteration_timeline(logged):
+    path, run, _, _ = logged
+    rows = [c for c in _chunks(path, f"{P}/metrics") if not c.is_static]
     assert sum(c.num_rows for c in rows) == run.iterations
     assert all(c.timeline_names == ["iteration"] for c in rows)
+    values = np.array(rows[0].to_record_batch().column("Scalars:scalars").to_pylist())
+    np.testing.assert_allclose(values[:, 0], np.degrees(run.max_error[:, 0]))
+    names = _static_names(path)[f"{P}/metrics"]
+    assert names == [
+        "max|e| servo_angle [deg]",
+        "rms e servo_angle [deg]",
+        "max|u| servo_voltage [V]",
+        "tolerance servo_angle [deg]",
+    ]
+
+
+def test_every_run_opens_with_its_convergence_plot_drawn(logged):
+    """The blueprint opens on sim_time; each run's convergence plot is a view of static
+    data (shown on any timeline) with a line per output and the tolerance."""
+    path, run, _, drone = logged
+    views, _, panel = _blueprint(path)
+    assert "sim_time" in panel.values()
+    entities = rrlog.recording_contents(path)["entities"]
+    static = {c.entity_path for c in _chunks(path) if c.is_static}
+    for r, units in ((run, ["deg"]), (drone, ["m", "deg"])):
+        prefix = rrlog.entity_prefix(r.task, r.controller)
+        for u in units:
+            conv = [v for v in views.values() if v.get("origin") == f"{prefix}/convergence/{u}"]
+            assert len(conv) == 1 and conv[0]["class"] == "2D", (prefix, u)
+            shown = _resolve(conv[0], entities)
+            assert shown and set(shown) <= static, "convergence data must not depend on a timeline"
+        outputs = [o for o, un in zip(r.outputs, r.display_units(), strict=True) if un == units[0]]
+        lines = _chunks(path, f"{prefix}/convergence/{units[0]}/lines")
+        strips = lines[0].to_record_batch().column("LineStrips2D:strips").to_pylist()[-1]
+        # a max |e| and an RMS e line of K points per output (grid and dashes have 2)
+        assert sum(len(s) == r.iterations for s in strips) == 2 * len(outputs)
+        labels = _chunks(path, f"{prefix}/convergence/{units[0]}/labels")
+        text = labels[0].to_record_batch().column("Points2D:labels").to_pylist()[-1]
+        assert any(t.startswith("tolerance ") for t in text)
+        assert all(any(t.startswith(f"{o} ") for t in text) for o in outputs)
+
+
+def test_series_names_are_unique_in_every_view_and_name_the_trials(logged):
+    path, run, _, drone = logged
+    views, _, _ = _blueprint(path)
+    entities = rrlog.recording_contents(path)["entities"]
+    names = _static_names(path)
+    plots = [v for v in views.values() if v.get("class") == "TimeSeries"]
+    assert plots
+    for v in plots:
+        shown = [n for e in _resolve(v, entities) for n in names.get(e, [])]
+        assert shown, v["name"]
+        assert len(shown) == len(set(shown)), (v["name"], shown)
+    rigid = [v for v in plots if v["origin"] == P and v["name"].startswith("tracking")]
+    assert len(rigid) == 1
+    shown = [n for e in _resolve(rigid[0], entities) for n in names[e]]
+    assert shown == ["reference", "trial 1", "trial 2", "trial 3"]
+    error = [v for v in plots if v["origin"] == P and v["name"].startswith("error")]
+    shown = [n for e in _resolve(error[0], entities) for n in names[e]]
+    assert shown[:3] == ["trial 1", "trial 2", "trial 3"] and shown[3].startswith("+tolerance ")
+    drone_p = rrlog.entity_prefix(drone.task, drone.controller)
+    track_m = [v for v in plots if v["origin"] == drone_p and v["name"] == "tracking y_d, y [m]"]
+    shown = {n for e in _resolve(track_m[0], entities) for n in names[e]}
+    assert {"x trial 1", "z trial 4", "y reference"} <= shown
+
+
+def test_trials_are_coloured_apart_and_the_reference_stands_out(logged):
+    path, *_ = logged
+    style = [c for c in _chunks(path, f"{P}/tracking/deg/trials") if c.is_static][0].to_record_batch()
+    colours = style.column("SeriesLines:colors").to_pylist()[-1]
+    widths = style.column("SeriesLines:widths").to_pylist()[-1]
+    assert len(set(colours)) == 4  # reference, trials 1, 2, 3
+    assert widths[0] > max(widths[1:]), "the reference is a wide band under the trials"
+    assert colours[0] & 0xFF < 255, "… and translucent"
+
+
+def test_time_axes_span_each_run_s_own_horizon(logged):
+    path, run, _, drone = logged
+    views, _, _ = _blueprint(path)
+    for r in (run, drone):
+        prefix = rrlog.entity_prefix(r.task, r.controller)
+        plots = [v for v in views.values() if v.get("class") == "TimeSeries" and v["origin"] == prefix]
+        assert plots
+        horizon_ns = round(r.t.shape[0] * r.dt * 1e9)
+        for v in plots:
+            assert v["time_range"] == {"start": 0, "end": horizon_ns}, v["name"]
+
+
+def test_runs_are_grouped_by_plant_then_task(logged):
+    path, run, _, drone = logged
+    _, containers, _ = _blueprint(path)
+    names = {c.get("ContainerBlueprint:display_name") for c in containers.values()}
+    assert {"srv02_rigid/sine · adaptive", "qdrone/xyz · ilc"} <= names
+    tabs = [c for c in containers.values() if c.get("ContainerBlueprint:container_kind") == 1]
+    assert len(tabs) == 1, "two plants, one run each: one strip of tabs"
+
+
+def test_camera_frames_every_pose_of_the_scene(logged):
+    _, _, env, _ = logged
+    scene = env.scene()
+    eye, target = (np.array(v) for v in rrlog.camera(scene))
+    assert len(rr.chunk.RrdReader(str(logged[0])).recordings()) == 1
+    g = scene.geometry
+    for poses in scene.trials.values():
+        for j in range(len(g.geom_names)):
+            centre, _ = rrlog._geom_world(g, poses, j, g.geom_aabb[j, :3])
+            # Every geom within the eye's 60° cone around the target.
+            to_geom = centre - eye
+            axis = (target - eye) / np.linalg.norm(target - eye)
+            cos = to_geom @ axis / np.linalg.norm(to_geom, axis=1)
+            assert np.all(cos > np.cos(np.radians(30))), g.geom_names[j]
+
+
+def test_recording_blueprint_is_rebuilt_from_the_file_with_a_tab_active(logged):
+    path, run, _, drone = logged
+    views = rrlog.recording_views(path)
+    assert [v.title for v in views] == ["srv02_rigid/sine · adaptive", "qdrone/xyz · ilc"]
+    assert views[0].shown == (1, 2, 3) and views[0].eye is not None
+    assert views[1].outputs == ("m", "deg") and views[1].inputs == ("N",)
+    rrlog.recording_blueprint(path, active="qdrone/xyz · ilc")
+    with pytest.raises(KeyError, match="no run 'nope'"):
+        rrlog.recording_blueprint(path, active="nope")
 
 
 def test_scene_recorder_samples_chosen_trials_from_the_reset_state(logged):
-    _, run, env = logged
+    _, run, env, _ = logged
     assert sorted(env.scene().trials) == [1, 2, 3]
     poses = env.poses(1)
     assert poses.t[0] == 0.0 and np.all(np.diff(poses.t) > 0)
@@ -76,43 +258,78 @@ def test_scene_recorder_samples_chosen_trials_from_the_reset_state(logged):
 
 
 def test_scene_round_trips_through_npz(logged, tmp_path):
-    _, _, env = logged
+    _, _, env, _ = logged
     scene = env.scene()
     loaded = rrlog.Scene.load(scene.save(tmp_path / "scene.npz"))
     assert loaded.geometry.geom_names == scene.geometry.geom_names
     np.testing.assert_allclose(loaded.trials[3].xpos, scene.trials[3].xpos, atol=1e-6)
 
 
-def test_run_rrd_logs_every_trial_live(tmp_path, capsys):
+def _scene_alpha(path, entity):
+    chunks = [c for c in _chunks(path, entity) if c.is_static]
+    colours = [
+        v
+        for c in chunks
+        if "Boxes3D:colors" in c.to_record_batch().schema.names
+        for v in c.to_record_batch().column("Boxes3D:colors").to_pylist()[-1]
+    ]
+    return {int(v) & 0xFF for v in colours}
+
+
+def test_run_rrd_logs_every_trial_live_and_ghosts_the_earlier_ones(tmp_path, capsys):
     rrd = tmp_path / "live.rrd"
-    assert (
-        main(
-            [
-                "run",
-                TASK,
-                "-c",
-                "pd",
-                "-k",
-                "2",
-                "--set",
-                "horizon_steps=200",
-                "--out",
-                str(tmp_path),
-                "--rrd",
-                str(rrd),
-            ]
-        )
-        == 0
-    )
+    args = ["run", TASK, "-c", "pd", "-k", "4", "--set", "horizon_steps=200", "--out", str(tmp_path)]
+    assert main([*args, "--rrd", str(rrd)]) == 0
     assert f"recording {rrd}" in capsys.readouterr().out
     contents = rrlog.recording_contents(rrd)
-    for trial in (1, 2):
-        assert f"/srv02_rigid/sine/pd/trials/{trial:03d}/e" in contents["entities"]
-        assert f"/srv02_rigid/sine/pd/scene/trial_{trial:03d}/bar" in contents["entities"]
+    p = "/srv02_rigid/sine/pd"
+    for trial in (1, 2, 3, 4):
+        assert f"{p}/error/deg/trial_{trial:03d}" in contents["entities"]
+        assert f"{p}/scene/trial_{trial:03d}/boxes" in contents["entities"]
     assert not list(tmp_path.glob(".*.tmp"))
+    ghost = round(255 * rrlog.GHOST_ALPHA)
+    assert _scene_alpha(rrd, f"{p}/scene/trial_001/boxes") == {ghost}
+    assert _scene_alpha(rrd, f"{p}/scene/trial_002/boxes") == {ghost}
+    assert ghost not in _scene_alpha(rrd, f"{p}/scene/trial_004/boxes")
+    views, _, _ = _blueprint(rrd)
+    scene = [v for v in views.values() if v.get("class") == "3D"]
+    assert scene[0]["query"] == ["+ $origin/world/**", *(f"+ $origin/trial_{i:03d}/**" for i in (1, 2, 4))]
+    names = _static_names(rrd)
+    assert names[f"{p}/tracking/deg/trial_004"] == ["trial 4"]
 
 
 def test_sink_flags_are_exclusive(capsys):
     with pytest.raises(SystemExit):
         main(["run", TASK, "-c", "pd", "--rrd", "a.rrd", "--spawn"])
     assert "not allowed with" in capsys.readouterr().err
+
+
+def _tab_tree(c):
+    """(name, active tab, children) of a blueprint container, Tabs recursed."""
+    kids = [_tab_tree(x) for x in c.contents] if isinstance(c, rr.blueprint.Tabs) else []
+    return (c.name, c.active_tab if isinstance(c, rr.blueprint.Tabs) else None, kids)
+
+
+def test_tabs_group_a_task_s_controllers_and_name_what_the_strip_does_not_say():
+    def view(task, ctrl, order):
+        return rrlog.RunView(task, ctrl, 8.0, (1, 2, 3), ("deg",), ("V",), order=order)
+
+    views = [
+        view("srv02_rigid/sine", "pd", 0),
+        view("srv02_rigid/sine", "p", 1),
+        view("srv02_flex/sine", "pd", 2),
+        view("qdrone/x", "ilc", 3),
+        view("qdrone/y", "ilc", 4),
+    ]
+    tree = _tab_tree(rrlog.blueprint_of(views, active="qdrone/y · ilc").root_container)
+    assert tree == (
+        None,
+        2,
+        [
+            ("srv02_rigid/sine", 0, [("pd", None, []), ("p", None, [])]),
+            ("srv02_flex/sine · pd", None, []),
+            ("qdrone", 1, [("x · ilc", None, []), ("y · ilc", None, [])]),
+        ],
+    )
+    first = _tab_tree(rrlog.blueprint_of(views).root_container)
+    assert first[1] == 0 and first[2][0][1] == 0

@@ -1,37 +1,53 @@
-"""Rerun logging of runs: time series as columns, per-iteration metrics, a 3D scene.
+"""Rerun logging of runs: time series as columns, per-iteration metrics, a 3D scene, and a
+blueprint a user can read on opening the recording.
 
 Logging is optional: nothing in control depends on it. A recording is written headless
-to an ``.rrd`` file by default (:func:`open_recording` with a path); ``spawn=True`` or
+to an ``.rrd`` file by default (:class:`Recording` with a path); ``spawn=True`` or
 ``connect=ADDR`` stream it to a viewer instead.
 
-Timelines: ``iteration`` (sequence, trials from 1) and ``sim_time`` (duration, s from the
-start of the trial). Entities of one run, under ``/<task>/<controller>`` (e.g.
-``/srv02_rigid/sine/pd``):
+Timelines: ``sim_time`` (duration, s from the start of a trial; the blueprint opens on it)
+and ``iteration`` (sequence, trials from 1). Entities of one run, under
+``/<task>/<controller>`` (e.g. ``/srv02_rigid/sine/pd``), ``<u>`` a unit (``deg``, ``m``,
+``V``, ``N``), one view each:
 
-``trials/<iii>/y_d``, ``y``, ``e``  Scalars, one series per output channel (deg for angles)
-``trials/<iii>/u``                  Scalars, one series per actuator (V, N)
-``trials/<iii>/<signal>``           the controller's own signals (``s`` …)
-``metrics/max_abs_error``, ``metrics/rms_error``, ``metrics/max_abs_input``,
-``metrics/tolerance``               one row per iteration (``iteration`` timeline only)
-``scene/trial_<iii>/<body>``        Transform3D per body (MuJoCo ``xpos``/``xquat``) with its
-                                    geoms below it as static boxes / capsules / spheres
-                                    (trials before the last drawn translucent)
-``info``                            a TextDocument: the run's summary
+``tracking/<u>/reference``            y_d as dotted markers (SeriesPoints)
+``tracking|error|input/<u>/trials``   the shown trials (1, 2, last) of a finished run as
+                                      columns of one entity, named ``trial k`` (``x trial
+                                      k`` when a view holds several channels); a live run
+                                      logs ``…/trial_<iii>``, one entity per trial
+``error/<u>/tolerance``               ± the convergence tolerance
+``signals/<name>/…``                  the controller's own signals, likewise
+``metrics/*``                         max |e|, RMS e, max |u|, tolerance: a row per
+                                      iteration (``iteration`` timeline)
+``convergence/<u>/*``                 static 2D plot of max |e| and RMS e per iteration
+                                      on a log scale (rerun plots have no log axis), so
+                                      it shows whatever timeline is selected
+``scene/trial_<iii>/<shape>``         every geom of a trial, per shape type, posed in
+                                      world coordinates on ``sim_time``; ``path``: the
+                                      trajectory of the part that moves most; earlier
+                                      trials are translucent ghosts in their trial colour
+``scene/world/<shape>``               the world body's geoms (static)
+``info``                              a TextDocument: the run's summary
 
-A trial's series are sent once per trial with ``send_columns`` (never per step), with
-both timelines. To keep a recording of the whole benchmark small they are decimated by an
-integer stride to about ``SERIES_RATE_HZ`` (at least ``MIN_SAMPLES``, at most
-``MAX_SAMPLES`` per trial); the saved ``.npz`` keeps every sample and the metrics come
-from it. The scene is sampled at ``SCENE_RATE_HZ`` (at most ``MAX_FRAMES`` per trial) by
-:class:`SceneRecorder`, an environment wrapper, for the trials it is asked to keep (by
-default 1, 2 and the last, as in the figures).
+Trial colours are the same in plots and scene (:data:`TRIAL_COLOURS`). Series are sent
+with ``send_columns`` (never per step), decimated by an integer stride to about
+``SERIES_RATE_HZ`` (between ``MIN_SAMPLES`` and ``MAX_SAMPLES`` per trial); the saved
+``.npz`` keeps every sample and the metrics come from it. The scene is sampled by
+:class:`SceneRecorder`, an environment wrapper, at ``SCENE_RATE_HZ`` (at most
+``MAX_FRAMES`` per trial) for the trials it keeps (by default 1, 2 and the last).
+
+Each run's :class:`RunView` (what its tab shows, its camera) is stored in the recording
+as a property, so :func:`recording_blueprint` rebuilds the layout from the file alone
+(``benchmarks/view_recording.py`` uses it to switch tabs).
 """
 
 from __future__ import annotations
 
+import json
 import os
+import weakref
 from collections.abc import Collection, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,11 +60,13 @@ from ilc_mj.env import make
 from ilc_mj.run.results import Run, atomic_write
 
 APPLICATION_ID = "ilc_mj"
-SERIES_RATE_HZ = 20.0  # recorded samples per second of trial time (decimated)
-MIN_SAMPLES = 400  # … but never fewer per trial (short trials keep more detail)
-MAX_SAMPLES = 1000  # … nor more
+# What a recording keeps (the .npz files keep every sample): sized so that the whole
+# benchmark's recording opens in rerun's web viewer in seconds (benchmarks/view_recording.py).
+SERIES_RATE_HZ = 15.0  # recorded samples per second of trial time (decimated)
+MIN_SAMPLES = 300  # … but never fewer per trial (short trials keep more detail)
+MAX_SAMPLES = 600  # … nor more
 SCENE_RATE_HZ = 25.0  # body poses per second of trial time
-MAX_FRAMES = 400  # … at most, per trial
+MAX_FRAMES = 200  # … at most, per trial
 #: MuJoCo geom group 3 and above hold collision-only geoms (Menagerie convention)
 VISUAL_GROUPS = (0, 1, 2)
 
@@ -302,13 +320,224 @@ class SceneRecorder:
         return getattr(self._env, name)
 
 
+# --- units, names, colours -------------------------------------------------------------------
+
+#: Unit of each actuator's command, by its MJCF name: the SRV02 voltage drive takes volts
+#: (models/common/srv02_actuator.xml), a QDrone rotor a thrust in newtons
+#: (models/common/qdrone_actuator.xml). MuJoCo models carry no units.
+_INPUT_UNITS = (("voltage", "V"), ("rotor", "N"))
+
+
+def input_units(actuators: Sequence[str]) -> list[str]:
+    """Returns the unit of each actuator's command (``V``, ``N``; ``""`` if unknown)."""
+    return [next((u for key, u in _INPUT_UNITS if key in a), "") for a in actuators]
+
+
+def with_unit(label: str, unit: str) -> str:
+    """``"max|e| x"`` + ``"m"`` -> ``"max|e| x [m]"``; no brackets without a unit."""
+    return f"{label} [{unit}]" if unit else label
+
+
+def _groups(units: Sequence[str]) -> list[tuple[str, list[int]]]:
+    """Channels grouped by unit, in order of first appearance: [(unit, [channel, ...])]."""
+    out: dict[str, list[int]] = {}
+    for c, u in enumerate(units):
+        out.setdefault(u, []).append(c)
+    return list(out.items())
+
+
+def _slug(unit: str) -> str:
+    return rr.escape_entity_path_part(unit or "1")
+
+
+#: Colours of the trials shown, first to last: the same in plots and in the 3D scene.
+TRIAL_COLOURS = ((86, 156, 255), (64, 200, 120), (255, 150, 40), (230, 80, 200), (240, 220, 70))
+#: Colours of the channels of a multi-channel plot (x, y, z, yaw …); trials fade in alpha.
+CHANNEL_COLOURS = ((240, 90, 90), (80, 210, 110), (90, 150, 255), (230, 190, 60), (200, 120, 240))
+REFERENCE_COLOUR = (235, 235, 235)
+TOLERANCE_COLOUR = (170, 170, 170)
+GHOST_ALPHA = 0.3  # opacity of the bodies of earlier trials in the 3D scene
+
+
+def trial_colour(rank: int, shown: int) -> tuple[int, int, int]:
+    """Colour of the ``rank``-th (0-based) of ``shown`` trials: the last one is always
+    the last colour of the first three (orange), so "last trial" reads the same everywhere."""
+    if rank == shown - 1 and shown <= 3:
+        return TRIAL_COLOURS[2]
+    return TRIAL_COLOURS[rank % len(TRIAL_COLOURS)]
+
+
+def _fade(rank: int, shown: int) -> float:
+    """Opacity of a trial's line in a multi-channel plot: earlier trials fainter."""
+    return 1.0 if shown <= 1 else 0.3 + 0.7 * rank / (shown - 1)
+
+
+def _rgba(rgb: Sequence[int], alpha: float = 1.0) -> list[int]:
+    return [*(int(v) for v in rgb), int(round(255 * alpha))]
+
+
+# --- what a run's tab shows ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunView:
+    """What the blueprint of one run needs, JSON-able so that a recording carries it (a
+    recording property) and its blueprint can be rebuilt from the file alone.
+
+    ``shown``: the trials drawn (1, 2 and the last); ``horizon``: a trial's length, s;
+    ``merged``: a plot's trials are one entity ``…/trials`` (a finished run), not one
+    entity per trial ``…/trial_<iii>`` (a live run, logged trial by trial);
+    ``outputs`` / ``inputs``: the units of the output / input channel groups, one view
+    each; ``signals``: controller signals, one view each; ``eye``: camera position and
+    target in the scene frame (m), or None for rerun's default.
+    """
+
+    task: str
+    controller: str
+    horizon: float
+    shown: tuple[int, ...]
+    outputs: tuple[str, ...]
+    inputs: tuple[str, ...]
+    signals: tuple[str, ...] = ()
+    scene: bool = False
+    eye: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    order: int = 0
+    merged: bool = False  # the shown trials' series in one entity per plot (``trials``)
+
+    @property
+    def prefix(self) -> str:
+        return entity_prefix(self.task, self.controller)
+
+    @property
+    def title(self) -> str:
+        return f"{self.task} · {self.controller}"
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self))
+
+    @classmethod
+    def from_json(cls, text: str) -> RunView:
+        d = json.loads(text)
+        eye = d.get("eye")
+        return cls(
+            task=d["task"],
+            controller=d["controller"],
+            horizon=float(d["horizon"]),
+            shown=tuple(d["shown"]),
+            outputs=tuple(d["outputs"]),
+            inputs=tuple(d["inputs"]),
+            signals=tuple(d.get("signals", ())),
+            scene=bool(d.get("scene", False)),
+            eye=None if eye is None else (tuple(eye[0]), tuple(eye[1])),
+            order=int(d.get("order", 0)),
+            merged=bool(d.get("merged", False)),
+        )
+
+
+def run_view(run: Run, shown: Sequence[int] | None = None, scene: Scene | None = None, **kw) -> RunView:
+    """Returns the :class:`RunView` of a run (the camera framed on ``scene``'s poses)."""
+    units = run.display_units()
+    return RunView(
+        task=run.task,
+        controller=run.controller,
+        horizon=round(run.t.shape[0] * run.dt, 9),
+        shown=tuple(shown if shown is not None else scene_trials(run.iterations)),
+        outputs=tuple(u for u, _ in _groups(units)),
+        inputs=tuple(u for u, _ in _groups(input_units(run.actuators))),
+        signals=tuple(run.signals),
+        scene=scene is not None,
+        eye=None if scene is None else camera(scene),
+        **kw,
+    )
+
+
+# --- scene framing ---------------------------------------------------------------------------
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (…, 4) wxyz quaternions."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotates (…, 3) vectors by (…, 4) wxyz unit quaternions."""
+    w, u = q[..., :1], q[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def _geom_world(g: SceneGeometry, poses: TrialPoses, j: int, offset: np.ndarray | None = None):
+    """World position (M, 3) and wxyz orientation (M, 4) of geom ``j`` (plus ``offset``
+    in the geom frame) over a trial's frames."""
+    local = g.geom_pos[j] + (
+        0.0 if offset is None else _rotate(np.asarray(g.geom_quat[j], float), np.asarray(offset, float))
+    )
+    if g.geom_body[j] == 0:
+        return np.broadcast_to(local, (poses.t.shape[0], 3)), np.broadcast_to(
+            g.geom_quat[j], (poses.t.shape[0], 4)
+        )
+    col = int(np.flatnonzero(g.bodies == g.geom_body[j])[0])
+    bq = poses.xquat[:, col]
+    return poses.xpos[:, col] + _rotate(bq, np.broadcast_to(local, bq[..., 1:].shape)), _quat_mul(
+        bq, np.broadcast_to(g.geom_quat[j], bq.shape)
+    )
+
+
+def camera(scene: Scene, direction: Sequence[float] = (1.0, -1.3, 0.8)) -> tuple[tuple[float, ...], ...]:
+    """Returns an eye position and target (m, scene frame) that frame every geom at every
+    kept pose: the target is the centre of their bounding box, the eye along
+    ``direction`` at 1.9 bounding radii (a 60° field of view sees the whole sphere)."""
+    g = scene.geometry
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    radius = np.linalg.norm(g.geom_aabb[:, 3:], axis=1) if len(g.geom_names) else np.zeros(0)
+    frames = list(scene.trials.values()) or [
+        TrialPoses(np.zeros(1), np.zeros((1, 0, 3)), np.zeros((1, 0, 4)))
+    ]
+    for poses in frames:
+        for j in range(len(g.geom_names)):
+            if g.geom_body[j] != 0 and poses.xpos.shape[1] == 0:
+                continue  # no poses: frame the world geoms only
+            centre, _ = _geom_world(g, poses, j, g.geom_aabb[j, :3])
+            lo = np.minimum(lo, centre.min(axis=0) - radius[j])
+            hi = np.maximum(hi, centre.max(axis=0) + radius[j])
+    if not np.all(np.isfinite(lo)):
+        lo, hi = -np.ones(3), np.ones(3)
+    target = (lo + hi) / 2
+    r = max(float(np.linalg.norm(hi - lo)) / 2, 1e-3)
+    d = np.asarray(direction, float)
+    eye = target + 1.9 * r * d / np.linalg.norm(d)
+    return tuple(round(float(v), 4) for v in eye), tuple(round(float(v), 4) for v in target)
+
+
 # --- recordings ------------------------------------------------------------------------------
+
+# The run views logged into each stream, for the blueprint a Recording sends when it closes
+# (RunLogger is given a bare stream by its callers).
+_VIEWS: weakref.WeakKeyDictionary[rr.RecordingStream, dict[str, RunView]] = weakref.WeakKeyDictionary()
 
 
 class Recording:
     """A rerun RecordingStream with one sink: an ``.rrd`` file (written atomically: to a
     temporary file renamed into place by :meth:`close`), a spawned viewer, or a gRPC
-    address. Use as a context manager."""
+    address. Use as a context manager.
+
+    Closing sends the blueprint of every run logged through a :class:`RunLogger` (from
+    their :class:`RunView`, cameras included); ``blueprint`` is what a viewer shows until
+    then. A file gets only the final blueprint, and gets it *first*: the data is logged to
+    a scratch file and copied after the blueprint when the recording closes, so a viewer
+    opening the file lays out the views before the data arrives (without a blueprint it
+    would run its view heuristics on every entity as it loads: minutes for a bench).
+    """
 
     def __init__(
         self,
@@ -321,38 +550,63 @@ class Recording:
     ):
         if sum([path is not None, spawn, connect is not None]) != 1:
             raise ValueError("Recording: give exactly one of path, spawn, connect")
+        self.recording_id = recording_id
         self.stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=True)
         self.stream.set_log_time_enabled(False)
         self.stream.set_log_tick_enabled(False)
         self.path = None if path is None else Path(path)
         self._tmp: Path | None = None
+        self._blueprint = blueprint
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-            self.stream.save(self._tmp, default_blueprint=blueprint)
+            self._data = self.path.with_name(f".{self.path.name}.{os.getpid()}.data.tmp")
+            self.stream.save(self._data)
         elif spawn:
             self.stream.spawn(default_blueprint=blueprint)
         else:
             self.stream.connect_grpc(connect or None, default_blueprint=blueprint)
 
     def send_blueprint(self, blueprint: rrb.Blueprint) -> None:
-        """Makes ``blueprint`` the recording's layout."""
+        """Makes ``blueprint`` the recording's active and default layout."""
         self.stream.send_blueprint(blueprint, make_active=True, make_default=True)
 
     def close(self, keep: bool = True) -> Path | None:
-        """Flushes and closes the sink; a file is renamed into place (or deleted when
-        ``keep`` is false). Returns the file path, if any."""
+        """Sends the final blueprint, flushes and closes the sink; a file is written and
+        renamed into place (or deleted when ``keep`` is false). Returns the file path, if
+        any."""
+        final = None
         try:
+            views = list(_VIEWS.pop(self.stream, {}).values())
+            final = blueprint_of(views) if views else self._blueprint
+            if views and keep:
+                # One property holds every run's view: recording_blueprint() reads it back.
+                text = json.dumps([json.loads(v.to_json()) for v in views])
+                self.stream.send_property(VIEW_PROPERTY, rr.AnyValues(**{VIEW_PROPERTY: text}))
+            if final is not None and keep and self._tmp is None:
+                self.send_blueprint(final)
             self.stream.flush()
         finally:
             self.stream.disconnect()
         if self._tmp is None:
             return None
-        if keep:
-            os.replace(self._tmp, self.path)
-            return self.path
-        if self._tmp.exists():
-            self._tmp.unlink()
+        try:
+            if keep:
+                out = rr.RecordingStream(
+                    APPLICATION_ID, recording_id=self.recording_id, send_properties=False
+                )
+                out.save(self._tmp, default_blueprint=final)
+                try:
+                    rr.send_chunks(rr.chunk.RrdReader(str(self._data)).store(), recording=out)
+                    out.flush()
+                finally:
+                    out.disconnect()
+                os.replace(self._tmp, self.path)
+                return self.path
+        finally:
+            for scratch in (self._data, self._tmp):
+                if scratch.exists():
+                    scratch.unlink()
         return None
 
     def __enter__(self) -> Recording:
@@ -369,245 +623,775 @@ def series_stride(n: int, dt: float) -> int:
     return max(1, -(-n // target))
 
 
-def _series_names(run: Run, kind: str) -> list[str]:
-    if kind == "u":
-        return list(run.actuators)
-    unit = ["deg" if a else "" for a in run.angular]
-    return [f"{o} [{u}]" if u else o for o, u in zip(run.outputs, unit, strict=True)]
-
-
 class RunLogger:
-    """Logs one run into a recording, trial by trial: :meth:`log_trial` after each trial
-    (live) or :meth:`log_run` for a finished run (from saved results)."""
+    """Logs one run into a recording: :meth:`log_run` for a finished run (its trials
+    ``shown``: 1, 2 and the last), or :meth:`log_trial` after each trial (live: every
+    trial, the blueprint shows 1, 2 and the latest).
+
+    Entities under the run's prefix ``P`` (``<u>``: a unit, one view each):
+    ``P/tracking/<u>/reference`` and ``P/tracking/<u>/trial_<iii>``, ``P/error/<u>/…``
+    (with ``tolerance``), ``P/input/<u>/trial_<iii>``, ``P/signals/<name>/trial_<iii>`` on
+    ``sim_time``; ``P/metrics/*`` on ``iteration``; ``P/convergence/<u>/*`` static (a
+    log-scale plot drawn in 2D, so it shows whatever timeline is selected);
+    ``P/scene/trial_<iii>/<geom type>`` (every geom of a trial in one entity per type, in
+    world coordinates, on ``sim_time``) and ``P/scene/world``; ``P/info``.
+    """
 
     def __init__(
-        self, stream: rr.RecordingStream, run: Run, geometry: SceneGeometry | None, full_rate: bool = False
+        self,
+        stream: rr.RecordingStream,
+        run: Run,
+        geometry: SceneGeometry | None,
+        full_rate: bool = False,
+        shown: Sequence[int] | None = None,
     ):
         self.stream = stream
         self.prefix = entity_prefix(run.task, run.controller)
         self.full_rate = full_rate
         self.geometry = geometry
-        self._static_done = False
-        self._series_done: set[str] = set()
-        self._meta(run)
-
-    def _meta(self, run: Run) -> None:
-        self.outputs, self.actuators, self.angular = run.outputs, run.actuators, run.angular
+        self.shown = tuple(shown) if shown is not None else None
         self.scale = run.display_scale()
+        self.out_units = run.display_units()
+        self.in_units = input_units(run.actuators)
+        self._static_done = False
+        self._reference_done = False
+        self._logged: set[int] = set()
+        self._scened: set[int] = set()
+        self._paths: set[int] = set()
+        self._styled: dict[int, tuple[int, int, bool]] = {}
+
+    # -- names and colours of a trial's series
+
+    def _style(self, names: Sequence[str], rank: int, shown: int, trial: int) -> tuple[list[str], list]:
+        if len(names) == 1:
+            return [f"trial {trial}"], [_rgba(trial_colour(rank, shown))]
+        alpha = _fade(rank, shown)
+        return (
+            [f"{n} trial {trial}" for n in names],
+            [_rgba(CHANNEL_COLOURS[c % len(CHANNEL_COLOURS)], alpha) for c in range(len(names))],
+        )
 
     def _log_static(self, run: Run) -> None:
         if self._static_done:
             return
-        s = self.stream
-        p = self.prefix
-        s.log(f"{p}/metrics/max_abs_error", rr.SeriesLines(names=_series_names(run, "e")), static=True)
-        s.log(f"{p}/metrics/rms_error", rr.SeriesLines(names=_series_names(run, "e")), static=True)
-        s.log(f"{p}/metrics/max_abs_input", rr.SeriesLines(names=_series_names(run, "u")), static=True)
-        s.log(f"{p}/metrics/tolerance", rr.SeriesLines(names=["tolerance"], colors=[[0, 0, 0]]), static=True)
-        s.log(f"{p}/scene", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        s, p = self.stream, self.prefix
+        out = [with_unit(o, u) for o, u in zip(run.outputs, self.out_units, strict=True)]
+        inp = [with_unit(a, u) for a, u in zip(run.actuators, self.in_units, strict=True)]
+        names = [f"max|e| {o}" for o in out] + [f"rms e {o}" for o in out] + [f"max|u| {a}" for a in inp]
+        if run.tolerance is not None:
+            names += [f"tolerance {o}" for o in out]
+        s.log(f"{p}/metrics", rr.SeriesLines(names=names), static=True)
+        # One ViewCoordinates for the whole recording: every scene below is z-up.
+        s.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         if self.geometry is not None:
             # The world body's geoms (a housing, a stand) do not move: log them once.
-            _log_geoms(s, f"{p}/scene/world", self.geometry, 0)
+            _log_world(s, f"{p}/scene/world", self.geometry)
         self._static_done = True
 
-    def log_trial(self, run: Run, trial: int, poses: TrialPoses | None = None, faded: bool = False) -> None:
-        """Logs trial ``trial`` (from 1) of ``run``: its series, metrics and scene
-        (``faded``: its bodies drawn translucent, to set earlier trials off the last)."""
-        self._log_static(run)
-        s = self.stream
-        k = trial - 1
-        n = run.t.shape[0]
-        stride = 1 if self.full_rate else series_stride(n, run.dt)
-        t = run.t[::stride]
-        m = t.shape[0]
-        indexes = [
-            rr.TimeColumn("iteration", sequence=np.full(m, trial, dtype=np.int64)),
-            rr.TimeColumn("sim_time", duration=t),
-        ]
-        base = f"{self.prefix}/trials/{trial:03d}"
-        series: dict[str, tuple[np.ndarray, list[str]]] = {
-            "y_d": (run.y_d[k] * self.scale, _series_names(run, "e")),
-            "y": (run.y[k] * self.scale, _series_names(run, "e")),
-            "e": (run.e[k] * self.scale, _series_names(run, "e")),
-            "u": (run.u[k], _series_names(run, "u")),
-        }
-        for name, data in run.signals.items():
-            if data.shape[0] > k:
-                width = data.shape[-1]
-                series[name] = (data[k], [name] if width == 1 else [f"{name}[{c}]" for c in range(width)])
-        for name, (data, labels) in series.items():
-            path = f"{base}/{name}"
-            s.log(path, rr.SeriesLines(names=labels), static=True)
-            s.send_columns(
-                path, indexes=indexes, columns=rr.Scalars.columns(scalars=np.asarray(data)[::stride])
+    def _indexes(self, t: np.ndarray) -> list:
+        return [rr.TimeColumn("sim_time", duration=t)]
+
+    def _series(self, run: Run) -> list[tuple[str, np.ndarray, list[str], np.ndarray]]:
+        """(entity path tail, data (K, N, c), channel names, display scale) of each plotted
+        group: tracking / error per output unit, input per unit, each controller signal."""
+        out = []
+        for kind, data in (("tracking", run.y), ("error", run.e)):
+            for unit, chans in _groups(self.out_units):
+                out.append(
+                    (
+                        f"{kind}/{_slug(unit)}",
+                        data[..., chans],
+                        [run.outputs[c] for c in chans],
+                        self.scale[chans],
+                    )
+                )
+        for unit, chans in _groups(self.in_units):
+            out.append(
+                (
+                    f"input/{_slug(unit)}",
+                    run.u[..., chans],
+                    [run.actuators[c] for c in chans],
+                    np.ones(len(chans)),
+                )
             )
+        for name, data in run.signals.items():
+            width = data.shape[-1]
+            names = [name] if width == 1 else [f"{name}[{c}]" for c in range(width)]
+            out.append((f"signals/{rr.escape_entity_path_part(name)}", data, names, np.ones(width)))
+        return out
+
+    def log_trial(
+        self,
+        run: Run,
+        trial: int,
+        poses: TrialPoses | None = None,
+        faded: bool = False,
+        rank: int | None = None,
+        shown: int = 3,
+    ) -> None:
+        """Logs trial ``trial`` (from 1) of ``run``: its series, metrics and scene.
+
+        ``rank`` / ``shown``: its place among the trials a view shows (its colour; default:
+        the last of ``shown``); ``faded``: its bodies drawn as ghosts in its colour, to set
+        earlier trials off the last."""
+        self._log_static(run)
+        k = trial - 1
+        stride = 1 if self.full_rate else series_stride(run.t.shape[0], run.dt)
+        index = self._indexes(run.t[::stride])
+        for tail, data, _, scale in self._series(run):
+            if data.shape[0] > k:
+                self.stream.send_columns(
+                    f"{self.prefix}/{tail}/trial_{trial:03d}",
+                    indexes=index,
+                    columns=rr.Scalars.columns(scalars=data[k][::stride] * scale),
+                )
+        self._log_references(run)
+        self._logged.add(trial)
         self._log_metrics(run, trial)
         if poses is not None and self.geometry is not None:
-            self._log_scene(trial, poses, faded)
+            self._log_scene(trial, poses)
+        self.style_trial(run, trial, shown - 1 if rank is None else rank, shown, faded)
 
-    def _log_metrics(self, run: Run, trial: int) -> None:
-        k = trial - 1
-        index = [rr.TimeColumn("iteration", sequence=[trial])]
+    def style_trial(
+        self, run: Run, trial: int, rank: int, shown: int, ghost: bool, series: bool = True
+    ) -> None:
+        """Names and colours trial ``trial``'s series (``trial k``, the colour of its place
+        ``rank`` among ``shown`` trials) and its bodies in the scene (their own colours, or
+        ``ghost``: translucent in the trial's colour; ``series=False``: the scene only).
+        Static, so re-styling replaces."""
+        if self._styled.get(trial) == (rank, shown, ghost):
+            return
+        for tail, data, names, _ in self._series(run) if series else ():
+            if data.shape[0] >= trial:
+                labels, colours = self._style(names, rank, shown, trial)
+                self.stream.log(
+                    f"{self.prefix}/{tail}/trial_{trial:03d}",
+                    rr.SeriesLines(names=labels, colors=colours),
+                    static=True,
+                )
+        g = self.geometry
+        if g is not None and trial in self._scened:
+            base = f"{self.prefix}/scene/trial_{trial:03d}"
+            for kind, geoms in _moving_geoms(g).items():
+                if not geoms:
+                    continue
+                if ghost:
+                    colours = [_rgba(trial_colour(rank, shown), GHOST_ALPHA)] * len(geoms)
+                else:
+                    colours = [
+                        _rgba(np.round(g.geom_rgba[j, :3] * 255), float(g.geom_rgba[j, 3])) for j in geoms
+                    ]
+                self.stream.log(f"{base}/{kind}", _shape_cls(kind).from_fields(colors=colours), static=True)
+            if trial in self._paths:
+                self.stream.log(
+                    f"{base}/path",
+                    rr.LineStrips3D.from_fields(colors=[_rgba(trial_colour(rank, shown))]),
+                    static=True,
+                )
+        self._styled[trial] = (rank, shown, ghost)
+
+    def _log_references(self, run: Run) -> None:
+        """The reference and the tolerance of each output unit's plots, once."""
+        if self._reference_done:
+            return
+        for unit, chans in _groups(self.out_units):
+            self._log_reference(run, unit, chans)
+            if run.tolerance is not None:
+                self._log_tolerance(run, unit, chans)
+        self._reference_done = True
+
+    def _reference_style(self, run: Run, chans: list[int]) -> tuple[list[str], list, list[float]]:
+        """Names, colours and widths of the reference y_d of channels ``chans``: a wide
+        translucent band under the trials' thin lines (light grey; the channel's colour
+        when a plot holds several channels)."""
+        if len(chans) == 1:
+            return ["reference"], [_rgba(REFERENCE_COLOUR, 0.6)], [REFERENCE_WIDTH]
+        return (
+            [f"{run.outputs[c]} reference" for c in chans],
+            [_rgba(CHANNEL_COLOURS[j % len(CHANNEL_COLOURS)], 0.45) for j in range(len(chans))],
+            [REFERENCE_WIDTH] * len(chans),
+        )
+
+    def _tolerance_style(self, run: Run, unit: str, chans: list[int]) -> tuple[list[str], list, np.ndarray]:
+        """Names, colours and values (display units) of the ± tolerance lines."""
+        tol = float(run.tolerance * self.scale[chans[0]])
+        names = [f"+tolerance {tol:.3g} {unit}".rstrip(), f"−tolerance {tol:.3g} {unit}".rstrip()]
+        return names, [_rgba(TOLERANCE_COLOUR)] * 2, np.array([tol, -tol])
+
+    def _log_reference(self, run: Run, unit: str, chans: list[int]) -> None:
+        """The reference y_d of a live run's tracking plot, its own entity."""
+        path = f"{self.prefix}/tracking/{_slug(unit)}/reference"
+        names, colours, widths = self._reference_style(run, chans)
+        self.stream.log(path, rr.SeriesLines(names=names, colors=colours, widths=widths), static=True)
+        stride = 1 if self.full_rate else series_stride(run.t.shape[0], run.dt)
+        self.stream.send_columns(
+            path,
+            indexes=self._indexes(run.t[::stride]),
+            columns=rr.Scalars.columns(scalars=run.y_d[0][::stride][:, chans] * self.scale[chans]),
+        )
+
+    def _log_tolerance(self, run: Run, unit: str, chans: list[int]) -> None:
+        """± the convergence tolerance on a live run's error plot, as two flat lines."""
+        path = f"{self.prefix}/error/{_slug(unit)}/tolerance"
+        names, colours, tol = self._tolerance_style(run, unit, chans)
+        self.stream.log(path, rr.SeriesLines(names=names, colors=colours), static=True)
+        t_end = float(run.t[-1]) if run.t.shape[0] else 0.0
+        self.stream.send_columns(
+            path,
+            indexes=self._indexes(np.array([0.0, t_end])),
+            columns=rr.Scalars.columns(scalars=np.array([tol, tol])),
+        )
+
+    def _log_metrics(self, run: Run, first: int, last: int | None = None) -> None:
+        """The metrics of trials ``first`` to ``last`` (default: ``first`` alone), one row
+        each on ``iteration``, in one chunk: max |e|, RMS e per output, max |u| per
+        actuator, the tolerance per output."""
+        last = first if last is None else last
+        trials = np.arange(first, last + 1)
+        index = [rr.TimeColumn("iteration", sequence=trials)]
         p = f"{self.prefix}/metrics"
-        values = {
-            "max_abs_error": run.max_error[k : k + 1] * self.scale,
-            "rms_error": run.rms_error[k : k + 1] * self.scale,
-            "max_abs_input": run.max_input[k : k + 1],
-        }
+        sl = slice(first - 1, last)
+        values = [run.max_error[sl] * self.scale, run.rms_error[sl] * self.scale, run.max_input[sl]]
         if run.tolerance is not None:
-            tol = run.tolerance * (180.0 / np.pi if all(run.angular) else 1.0)
-            values["tolerance"] = np.array([[tol]])
-        for name, data in values.items():
-            self.stream.send_columns(f"{p}/{name}", indexes=index, columns=rr.Scalars.columns(scalars=data))
+            values.append(np.tile(run.tolerance * self.scale, (len(trials), 1)))
+        data = np.concatenate(values, axis=1)
+        self.stream.send_columns(p, indexes=index, columns=rr.Scalars.columns(scalars=data))
 
-    def _log_scene(self, trial: int, poses: TrialPoses, faded: bool = False) -> None:
+    def log_convergence(self, run: Run) -> None:
+        """Draws max |e| and RMS e per iteration on a log scale, one static 2D plot per
+        output unit (see :func:`convergence_plot`)."""
+        for unit, chans in _groups(self.out_units):
+            base = f"{self.prefix}/convergence/{_slug(unit)}"
+            for name, arch in convergence_plot(run, unit, chans, self.scale).items():
+                self.stream.log(f"{base}/{name}", arch, static=True)
+
+    def _log_scene(self, trial: int, poses: TrialPoses) -> None:
         g = self.geometry
         base = f"{self.prefix}/scene/trial_{trial:03d}"
         every = max(1, -(-poses.t.shape[0] // MAX_FRAMES))
-        t = poses.t[::every]
-        m = t.shape[0]
-        indexes = [
-            rr.TimeColumn("iteration", sequence=np.full(m, trial, dtype=np.int64)),
-            rr.TimeColumn("sim_time", duration=t),
-        ]
-        for j, body in enumerate(g.bodies):
-            path = f"{base}/{rr.escape_entity_path_part(g.body_names[body])}"
+        sub = TrialPoses(poses.t[::every], poses.xpos[::every], poses.xquat[::every])
+        index = self._indexes(sub.t)
+        for kind, geoms in _moving_geoms(g).items():
+            if not geoms:
+                continue
+            n = len(geoms)
+            cols = _pose_columns(g, sub, kind, geoms)
             self.stream.send_columns(
-                path,
-                indexes=indexes,
-                columns=rr.Transform3D.columns(
-                    translation=poses.xpos[::every, j], quaternion=_xyzw(poses.xquat[::every, j])
-                ),
+                f"{base}/{kind}", indexes=index, columns=cols.partition([n] * len(sub.t))
             )
-            _log_geoms(self.stream, path, g, int(body), alpha=0.35 if faded else 1.0)
+            self.stream.log(f"{base}/{kind}", _shape_static(g, kind, geoms), static=True)
+        path = _tip_path(g, sub)
+        if path is not None:
+            # The path of the part that moves most (arm tip, drone): a trial's whole motion
+            # at a glance, in the trial's colour (style_trial).
+            self.stream.log(f"{base}/path", rr.LineStrips3D([path], radii=[-1.5]), static=True)
+            self._paths.add(trial)
+        self._scened.add(trial)
 
     def log_run(self, run: Run, scene: Scene | None = None) -> None:
-        """Logs every trial of a finished run (the scene for the trials it has)."""
-        for trial in range(1, run.iterations + 1):
-            poses = None if scene is None else scene.trials.get(trial)
-            self.log_trial(run, trial, poses, faded=trial < run.iterations)
+        """Logs a finished run: the trials it shows (1, 2 and the last) as one entity per
+        plot (reference and tolerance columns included) and one per shape type in the
+        scene, every trial's metrics, the convergence plot, the summary and its
+        :class:`RunView`."""
+        shown = tuple(t for t in (self.shown or scene_trials(run.iterations)) if t <= run.iterations)
+        self._log_static(run)
+        stride = 1 if self.full_rate else series_stride(run.t.shape[0], run.dt)
+        t_rec = run.t[::stride]
+        index = self._indexes(t_rec)
+        groups = dict(_groups(self.out_units))
+        for tail, data, names, scale in self._series(run):
+            labels, colours, widths, values = [], [], [], []
+            kind, _, unit_slug = tail.partition("/")
+            unit = next((u for u in groups if _slug(u) == unit_slug), None)
+            if kind == "tracking" and unit is not None:
+                lab, col, wid = self._reference_style(run, groups[unit])
+                labels, colours, widths = lab, col, wid
+                values.append(run.y_d[0][::stride][:, groups[unit]] * self.scale[groups[unit]])
+            for rank, trial in enumerate(shown):
+                lab, col = self._style(names, rank, len(shown), trial)
+                labels, colours, widths = labels + lab, colours + col, widths + [TRIAL_WIDTH] * len(lab)
+                values.append(data[trial - 1][::stride] * scale)
+            if kind == "error" and unit is not None and run.tolerance is not None:
+                lab, col, tol = self._tolerance_style(run, unit, groups[unit])
+                labels, colours, widths = labels + lab, colours + col, widths + [1.0, 1.0]
+                values.append(np.tile(tol, (t_rec.shape[0], 1)))
+            path = f"{self.prefix}/{tail}/trials"
+            self.stream.log(path, rr.SeriesLines(names=labels, colors=colours, widths=widths), static=True)
+            self.stream.send_columns(
+                path, indexes=index, columns=rr.Scalars.columns(scalars=np.concatenate(values, axis=1))
+            )
+        if run.iterations:
+            self._log_metrics(run, 1, run.iterations)
+        kept = [t for t in shown if scene is not None and t in scene.trials]
+        if kept and self.geometry is not None:
+            self._log_scene_trials(scene, kept, shown)
+        self.log_convergence(run)
         self.log_info(run)
+        views = _VIEWS.setdefault(self.stream, {})
+        view = run_view(run, shown, scene if self.geometry is not None else None, order=len(views))
+        self.log_view(replace(view, merged=True))
+
+    def _log_scene_trials(self, scene: Scene, kept: Sequence[int], shown: Sequence[int]) -> None:
+        """The shown trials' bodies in one entity per shape type (``scene/trials/<shape>``,
+        the trials' geoms side by side each frame; earlier trials as ghosts in their
+        colour) and their tip paths in one (``scene/trials/path``)."""
+        g = self.geometry
+        base = f"{self.prefix}/scene/trials"
+        m = min(scene.trials[t].t.shape[0] for t in kept)
+        every = max(1, -(-m // MAX_FRAMES))
+        subs = {
+            t: TrialPoses(p.t[:m:every], p.xpos[:m:every], p.xquat[:m:every])
+            for t, p in ((t, scene.trials[t]) for t in kept)
+        }
+        index = self._indexes(subs[kept[0]].t)
+        frames = len(subs[kept[0]].t)
+        for kind, geoms in _moving_geoms(g).items():
+            if not geoms:
+                continue
+            cols = [_pose_arrays(g, subs[t], kind, geoms) for t in kept]
+            pos = np.concatenate([c[0] for c in cols], axis=1).reshape(-1, 3)  # frame-major
+            quat = np.concatenate([c[1] for c in cols], axis=1).reshape(-1, 4)
+            key = "translations" if kind == "capsules" else "centers"
+            columns = _shape_cls(kind).columns(**{key: pos, "quaternions": quat})
+            n = len(geoms) * len(kept)
+            self.stream.send_columns(f"{base}/{kind}", indexes=index, columns=columns.partition([n] * frames))
+            sizes = _size_columns(g, kind, geoms)
+            colours = []
+            for t in kept:
+                rank = list(shown).index(t)
+                if t != shown[-1]:
+                    colours += [_rgba(trial_colour(rank, len(shown)), GHOST_ALPHA)] * len(geoms)
+                else:
+                    colours += [
+                        _rgba(np.round(g.geom_rgba[j, :3] * 255), float(g.geom_rgba[j, 3])) for j in geoms
+                    ]
+            tiled = {
+                k: v if isinstance(v, str) else np.concatenate([np.asarray(v)] * len(kept))
+                for k, v in sizes.items()
+            }
+            self.stream.log(
+                f"{base}/{kind}", _shape_cls(kind).from_fields(**tiled, colors=colours), static=True
+            )
+        paths = [(t, _tip_path(g, subs[t])) for t in kept]
+        paths = [(t, p) for t, p in paths if p is not None]
+        if paths:
+            self.stream.log(
+                f"{base}/path",
+                rr.LineStrips3D(
+                    [p for _, p in paths],
+                    colors=[_rgba(trial_colour(list(shown).index(t), len(shown))) for t, _ in paths],
+                    radii=[-1.5],
+                ),
+                static=True,
+            )
+
+    def log_view(self, view: RunView) -> None:
+        """Registers ``view`` for the recording: its closing blueprint and its property."""
+        _VIEWS.setdefault(self.stream, {})[view.title] = view
 
     def log_info(self, run: Run) -> None:
         """Logs the run's summary as a markdown TextDocument at ``<prefix>/info``."""
-        conv = run.converged_at
-        scale = run.display_scale()
-        lines = [
-            f"## {run.task} · {run.controller} ({run.law})",
-            "",
-            f"status: {run.status}" + (f" ({run.message})" if run.message else ""),
-            f"iterations: {run.iterations}",
-            f"converged at: {conv if conv is not None else 'not converged'}",
-        ]
-        if run.iterations:
-            lines.append(
-                "final max |e|: "
-                + ", ".join(
-                    f"{o} {v:.4g}" for o, v in zip(run.outputs, run.max_error[-1] * scale, strict=True)
-                )
-            )
         self.stream.log(
             f"{self.prefix}/info",
-            rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN),
+            rr.TextDocument(summary_markdown(run), media_type=rr.MediaType.MARKDOWN),
             static=True,
         )
 
 
-def _log_geoms(
-    stream: rr.RecordingStream, path: str, g: SceneGeometry, body: int, alpha: float = 1.0
-) -> None:
-    """Logs the static geoms of ``body`` under ``path`` (in the body frame); ``alpha``
-    scales their opacity."""
-    for j in np.flatnonzero(g.geom_body == body):
-        name = rr.escape_entity_path_part(g.geom_names[j])
-        gtype, size = int(g.geom_type[j]), g.geom_size[j]
-        pos, quat = g.geom_pos[j], g.geom_quat[j]
-        rgba = g.geom_rgba[j] * np.array([1.0, 1.0, 1.0, alpha])
-        colour = np.clip(np.round(rgba * 255), 0, 255).astype(np.uint8)
-        xyzw = _xyzw(quat)[None]
-        if gtype == _GEOM_BOX:
-            arch: Any = rr.Boxes3D(
-                half_sizes=[size], centers=[pos], quaternions=xyzw, colors=[colour], fill_mode="solid"
+VIEW_PROPERTY = "ilc_mj_view"
+REFERENCE_WIDTH = 4.0  # the reference's line, wide and translucent under the trials'
+TRIAL_WIDTH = 1.5
+
+
+def summary_markdown(run: Run) -> str:
+    """The run's summary: status, convergence and a table of the metrics with units."""
+    conv = run.converged_at
+    units = run.display_units()
+    scale = run.display_scale()
+    lines = [
+        f"### {run.task} · {run.controller} ({run.law})",
+        "",
+        f"- status: **{run.status}**" + (f" ({run.message})" if run.message else ""),
+        f"- iterations: {run.iterations}",
+    ]
+    if run.tolerance is not None:
+        tol = ", ".join(sorted({f"{run.tolerance * s:.3g} {u}" for s, u in zip(scale, units, strict=True)}))
+        lines.append(f"- converged at: {conv if conv is not None else 'not converged'} (max |e| ≤ {tol})")
+    if run.iterations:
+        lines += [
+            "",
+            "| output | max \\|e\\| trial 1 | max \\|e\\| last | RMS e last |",
+            "|---|---:|---:|---:|",
+        ]
+        for c, o in enumerate(run.outputs):
+            u, first, last = units[c], run.max_error[0, c] * scale[c], run.max_error[-1, c] * scale[c]
+            lines.append(
+                f"| {o} | {first:.4g} {u} | {last:.4g} {u} | {run.rms_error[-1, c] * scale[c]:.4g} {u} |"
             )
-        elif gtype in (_GEOM_SPHERE, _GEOM_ELLIPSOID):
-            half = [size[0]] * 3 if gtype == _GEOM_SPHERE else size
-            arch = rr.Ellipsoids3D(
-                half_sizes=[half], centers=[pos], quaternions=xyzw, colors=[colour], fill_mode="solid"
-            )
-        elif gtype == _GEOM_CAPSULE:
-            # rerun's capsule runs from (0,0,0) to (0,0,length); MuJoCo's is centred.
-            rot = np.zeros(9)
-            mujoco.mju_quat2Mat(rot, np.asarray(quat, dtype=float))
-            start = pos - rot.reshape(3, 3) @ np.array([0.0, 0.0, size[1]])
-            arch = rr.Capsules3D(
-                lengths=[2 * size[1]],
-                radii=[size[0]],
-                translations=[start],
-                quaternions=xyzw,
-                colors=[colour],
-            )
-        elif gtype == _GEOM_CYLINDER:
-            arch = rr.Cylinders3D(
-                lengths=[2 * size[1]], radii=[size[0]], centers=[pos], quaternions=xyzw, colors=[colour]
-            )
-        else:  # meshes, height fields: their bounding box
-            rot = np.zeros(9)
-            mujoco.mju_quat2Mat(rot, np.asarray(quat, dtype=float))
-            centre = pos + rot.reshape(3, 3) @ g.geom_aabb[j, :3]
-            arch = rr.Boxes3D(
-                half_sizes=[g.geom_aabb[j, 3:]], centers=[centre], quaternions=xyzw, colors=[colour]
-            )
-        stream.log(f"{path}/{name}", arch, static=True)
+        iu = input_units(run.actuators)
+        lines += ["", "| input | max \\|u\\| last |", "|---|---:|"]
+        lines += [
+            f"| {a} | {v:.4g} {u} |".replace("  |", " |")
+            for a, v, u in zip(run.actuators, run.max_input[-1], iu, strict=True)
+        ]
+    return "\n".join(lines)
+
+
+# --- the convergence plot --------------------------------------------------------------------
+
+PLOT_W, PLOT_H = 300.0, 150.0  # the convergence plot's box, in its own 2D units
+
+
+def convergence_plot(run: Run, unit: str, chans: Sequence[int], scale: np.ndarray) -> dict[str, Any]:
+    """Returns the static 2D archetypes of a log-scale plot of max |e| (thick, dots) and
+    RMS e (thin) against the iteration for output channels ``chans`` (display units), with
+    decade grid lines, the tolerance (dashed), iteration ticks and, right of the box, a
+    legend: each channel's last max |e|. x: iteration 1..K across ``PLOT_W``; y: log10 of
+    the value, down the screen (2D views have y down). Three entities (``lines``,
+    ``points``, ``labels``), all channels in each: a viewer loads few entities fast."""
+    k = run.iterations
+    mx = run.max_error[:, chans] * scale[chans]
+    rms = run.rms_error[:, chans] * scale[chans]
+    tol = None if run.tolerance is None else float(run.tolerance * scale[chans[0]])
+    vals = np.concatenate([mx.ravel(), rms.ravel(), [] if tol is None else [tol]])
+    vals = vals[np.isfinite(vals) & (vals > 0)]
+    if vals.size == 0:
+        vals = np.array([1.0])
+    top, bot = np.ceil(np.log10(vals.max())), np.floor(np.log10(vals.min()))
+    if top - bot < 1:
+        bot = top - 1
+
+    def xy(i, v) -> np.ndarray:
+        x = np.asarray(i, float) * (PLOT_W / max(k - 1, 1))
+        lv = np.log10(np.clip(np.asarray(v, float), 10.0**bot, None))
+        return np.stack([x, PLOT_H * (top - lv) / (top - bot)], axis=-1)
+
+    grey, dark = [170, 170, 170, 255], [80, 80, 80, 255]
+    it = np.arange(k)
+    decades = np.arange(bot, top + 1)
+    ys = PLOT_H * (top - decades) / (top - bot)
+    colours = [
+        _rgba(CHANNEL_COLOURS[j % len(CHANNEL_COLOURS)] if len(chans) > 1 else TRIAL_COLOURS[0])
+        for j in range(len(chans))
+    ]
+    # lines: decade grid, max |e| (thick), RMS e (thin, faint), tolerance dashes
+    strips = [np.array([[0.0, y], [PLOT_W, y]]) for y in ys]
+    s_col, s_rad = [dark] * len(ys), [-0.5] * len(ys)
+    for j, c in enumerate(colours):
+        strips += [xy(it, mx[:, j]), xy(it, rms[:, j])]
+        s_col += [c, _rgba(c[:3], 0.55)]
+        s_rad += [-1.5, -0.75]
+    # labels: decades on the left, iterations below, the legend on the right
+    at = [[-4.0, y] for y in ys] + [[x, PLOT_H + 10.0] for x in xy(it, np.ones(k))[:, 0]]
+    text = [f"{10.0**d:g} {unit}".rstrip() for d in decades]
+    text += [str(i + 1) if k <= 15 or i % 5 == 4 or i == 0 else "" for i in it]
+    l_col = [grey] * len(at)
+    legend_x, row = PLOT_W + 14.0, PLOT_H / 5
+    for j, c in enumerate(chans):
+        at.append([legend_x, j * row])
+        text.append(f"{run.outputs[c]} {mx[-1, j]:.3g} {unit}".rstrip())
+        l_col.append(colours[j])
+    if tol is not None:
+        y = float(xy([0], [tol])[0, 1])
+        dash = PLOT_W / 60
+        dashes = [np.array([[x, y], [x + dash, y]]) for x in np.arange(0.0, PLOT_W, 2 * dash)]
+        strips += dashes
+        s_col += [_rgba(TOLERANCE_COLOUR)] * len(dashes)
+        s_rad += [-1.0] * len(dashes)
+        at.append([legend_x, len(chans) * row])
+        text.append(f"tolerance {tol:.3g} {unit}".rstrip())
+        l_col.append(_rgba(TOLERANCE_COLOUR))
+    keep = [i for i, t in enumerate(text) if t]
+    return {
+        "lines": rr.LineStrips2D(strips, colors=s_col, radii=s_rad),
+        "points": rr.Points2D(
+            np.concatenate([xy(it, mx[:, j]) for j in range(len(chans))]),
+            colors=[c for c in colours for _ in it],
+            radii=[-3.0],
+        ),
+        "labels": rr.Points2D(
+            [at[i] for i in keep],
+            colors=[l_col[i] for i in keep],
+            radii=[-1.0],
+            labels=[text[i] for i in keep],
+            show_labels=True,
+        ),
+    }
+
+
+def convergence_bounds() -> rrb.VisualBounds2D:
+    """The visible region of a convergence plot: the box plus room for its labels."""
+    return rrb.VisualBounds2D(x_range=[-50.0, PLOT_W + 130.0], y_range=[-12.0, PLOT_H + 22.0])
+
+
+# --- scene geoms -----------------------------------------------------------------------------
+
+_KINDS = {
+    _GEOM_BOX: "boxes",
+    _GEOM_SPHERE: "ellipsoids",
+    _GEOM_ELLIPSOID: "ellipsoids",
+    _GEOM_CAPSULE: "capsules",
+    _GEOM_CYLINDER: "cylinders",
+}
+
+
+def _kind(gtype: int) -> str:
+    return _KINDS.get(int(gtype), "boxes")  # meshes, height fields: their bounding box
+
+
+def _shape_cls(kind: str):
+    return {
+        "boxes": rr.Boxes3D,
+        "ellipsoids": rr.Ellipsoids3D,
+        "capsules": rr.Capsules3D,
+        "cylinders": rr.Cylinders3D,
+    }[kind]
+
+
+def _moving_geoms(g: SceneGeometry) -> dict[str, list[int]]:
+    out: dict[str, list[int]] = {k: [] for k in ("boxes", "ellipsoids", "capsules", "cylinders")}
+    for j in range(len(g.geom_names)):
+        if g.geom_body[j] != 0 and g.geom_body[j] in g.bodies:
+            out[_kind(g.geom_type[j])].append(j)
+    return out
+
+
+def _offset(g: SceneGeometry, j: int) -> np.ndarray | None:
+    """Where a geom's rerun shape is anchored, in the geom frame: a capsule at one end
+    (rerun's runs from 0 to its length along z, MuJoCo's is centred), a mesh at the centre
+    of its bounding box."""
+    gtype = int(g.geom_type[j])
+    if gtype == _GEOM_CAPSULE:
+        return np.array([0.0, 0.0, -g.geom_size[j, 1]])
+    if _kind(gtype) == "boxes" and gtype != _GEOM_BOX:
+        return g.geom_aabb[j, :3]
+    return None
+
+
+def _size_columns(g: SceneGeometry, kind: str, geoms: Sequence[int]) -> dict[str, Any]:
+    size = g.geom_size[list(geoms)]
+    if kind == "boxes":
+        half = [g.geom_size[j] if g.geom_type[j] == _GEOM_BOX else g.geom_aabb[j, 3:] for j in geoms]
+        return {"half_sizes": half, "fill_mode": "solid"}
+    if kind == "ellipsoids":
+        half = [[g.geom_size[j, 0]] * 3 if g.geom_type[j] == _GEOM_SPHERE else g.geom_size[j] for j in geoms]
+        return {"half_sizes": half, "fill_mode": "solid"}
+    return {"lengths": 2 * size[:, 1], "radii": size[:, 0]}
+
+
+def _shape_static(g: SceneGeometry, kind: str, geoms: Sequence[int]):
+    return _shape_cls(kind).from_fields(**_size_columns(g, kind, geoms))
+
+
+def _pose_arrays(g: SceneGeometry, poses: TrialPoses, kind: str, geoms: Sequence[int]):
+    """World positions (M, n, 3) and xyzw orientations (M, n, 4) of ``geoms`` (rerun's
+    anchor of each shape) over a trial's frames."""
+    pos, quat = zip(*(_geom_world(g, poses, j, _offset(g, j)) for j in geoms), strict=True)
+    return np.stack(pos, axis=1), _xyzw(np.stack(quat, axis=1))
+
+
+def _pose_columns(g: SceneGeometry, poses: TrialPoses, kind: str, geoms: Sequence[int]):
+    """Per-frame world poses of ``geoms`` as columns, frame-major ((M·n,) rows)."""
+    pos, quat = zip(*(_geom_world(g, poses, j, _offset(g, j)) for j in geoms), strict=True)
+    p = np.stack(pos, axis=1).reshape(-1, 3)
+    q = _xyzw(np.stack(quat, axis=1).reshape(-1, 4))
+    key = "translations" if kind == "capsules" else "centers"
+    return _shape_cls(kind).columns(**{key: p, "quaternions": q})
+
+
+def _tip_path(g: SceneGeometry, poses: TrialPoses) -> np.ndarray | None:
+    """The world path (M, 3) of the centre of the moving geom that travels farthest over a
+    trial, or None when no geom moves."""
+    geoms = [j for js in _moving_geoms(g).values() for j in js]
+    if not geoms:
+        return None
+    paths = [_geom_world(g, poses, j, g.geom_aabb[j, :3])[0] for j in geoms]
+    lengths = [float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) for p in paths]
+    return np.asarray(paths[int(np.argmax(lengths))], dtype=np.float32)
+
+
+def _log_world(stream: rr.RecordingStream, path: str, g: SceneGeometry) -> None:
+    """Logs the world body's geoms (static), one entity per shape type."""
+    still = TrialPoses(
+        np.zeros(1), np.zeros((1, len(g.bodies), 3)), np.tile([1.0, 0, 0, 0], (1, len(g.bodies), 1))
+    )
+    by_kind: dict[str, list[int]] = {}
+    for j in np.flatnonzero(g.geom_body == 0):
+        by_kind.setdefault(_kind(g.geom_type[j]), []).append(int(j))
+    for kind, geoms in by_kind.items():
+        pos, quat = zip(*(_geom_world(g, still, j, _offset(g, j)) for j in geoms), strict=True)
+        key = "translations" if kind == "capsules" else "centers"
+        colours = [_rgba(np.round(g.geom_rgba[j, :3] * 255), float(g.geom_rgba[j, 3])) for j in geoms]
+        stream.log(
+            f"{path}/{kind}",
+            _shape_cls(kind).from_fields(
+                **_size_columns(g, kind, geoms),
+                **{key: np.concatenate(pos)},
+                quaternions=_xyzw(np.concatenate(quat)),
+                colors=colours,
+            ),
+            static=True,
+        )
 
 
 # --- blueprints ------------------------------------------------------------------------------
 
 
-def run_blueprint(
-    task: str, controller: str, shown: Sequence[int], signals: Sequence[str] = (), scene: bool = True
-) -> rrb.Container:
-    """Returns the layout of one run: scene, per-iteration metrics and summary on the
-    left; tracking, error, input (and controller signals) at trials ``shown`` on the
-    right."""
-    p = entity_prefix(task, controller)
-    first = shown[0] if shown else 1
-
-    def trials(name: str, with_ref: bool = False) -> list[str]:
-        out = [f"+ $origin/trials/{i:03d}/{name}" for i in shown]
-        return ([f"+ $origin/trials/{first:03d}/y_d"] if with_ref else []) + out
-
-    right = [
-        rrb.TimeSeriesView(origin=p, contents=trials("y", True), name="tracking y_d, y"),
-        rrb.TimeSeriesView(origin=p, contents=trials("e"), name="error e"),
-        rrb.TimeSeriesView(origin=p, contents=trials("u"), name="input u"),
-    ]
-    right += [rrb.TimeSeriesView(origin=p, contents=trials(name), name=f"signal {name}") for name in signals]
-    left: list[Any] = []
-    if scene:
-        left.append(rrb.Spatial3DView(origin=f"{p}/scene", name="scene"))
-    left.append(rrb.TimeSeriesView(origin=f"{p}/metrics", name="per iteration"))
-    left.append(rrb.TextDocumentView(origin=f"{p}/info", name="summary"))
-    shares = [3, 2, 1] if scene else [2, 1]
-    return rrb.Horizontal(
-        rrb.Vertical(*left, row_shares=shares),
-        rrb.Vertical(*right),
-        column_shares=[2, 3],
-        name=f"{task} · {controller}",
+def _time_axis(horizon: float) -> rrb.TimeAxis:
+    """The x axis of a trial plot: the run's own horizon, whatever the longest run."""
+    return rrb.TimeAxis(
+        view_range=rr.TimeRange(
+            start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
+            end=rrb.TimeRangeBoundary.absolute(seconds=max(horizon, 1e-3)),
+        )
     )
 
 
-def blueprint(runs: Iterable[Run], scene: bool = True) -> rrb.Blueprint:
-    """Returns the layout of a recording: one tab per run (trials 1, 2 and last shown),
-    the ``sim_time`` timeline selected."""
-    tabs = [
-        run_blueprint(r.task, r.controller, scene_trials(r.iterations), tuple(r.signals), scene) for r in runs
-    ]
-    return _wrap(tabs)
+def run_container(view: RunView, name: str | None = None) -> rrb.Container:
+    """Returns the layout of one run: 3D scene, the convergence plot(s) and the summary
+    on the left; tracking / error per output unit, input per unit and controller signals
+    at the trials shown on the right."""
+    p = view.prefix
+
+    def series(kind: str, unit: str, extra: Sequence[str] = ()) -> list[str]:
+        base = f"$origin/{kind}/{_slug(unit)}"
+        if view.merged:  # reference and tolerance are columns of the one entity
+            return [f"+ {base}/trials"]
+        return [f"+ {base}/{e}" for e in [*extra, *(f"trial_{i:03d}" for i in view.shown)]]
+
+    def ts(contents: list[str], title: str) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(
+            origin=p,
+            contents=contents,
+            name=title,
+            axis_x=_time_axis(view.horizon),
+        )
+
+    right: list[Any] = []
+    for u in view.outputs:
+        right.append(ts(series("tracking", u, ["reference"]), with_unit("tracking y_d, y", u)))
+        right.append(ts(series("error", u, ["tolerance"]), with_unit("error e = y_d − y", u)))
+    for u in view.inputs:
+        right.append(ts(series("input", u), with_unit("input u", u)))
+    for s in view.signals:
+        right.append(ts(series("signals", s), f"signal {s}"))
+    left: list[Any] = []
+    shares: list[float] = []
+    for u in view.outputs:  # first: what a user looks for, whatever timeline is selected
+        left.append(
+            rrb.Spatial2DView(
+                origin=f"{p}/convergence/{_slug(u)}",
+                name=f"max|e| (dots), RMS e per iteration [{u}], log",
+                visual_bounds=convergence_bounds(),
+            )
+        )
+        shares.append(3)
+    if view.scene:
+        eye = None
+        if view.eye is not None:
+            eye = rrb.EyeControls3D(
+                kind="Orbital", position=view.eye[0], look_target=view.eye[1], eye_up=[0, 0, 1]
+            )
+        trials = ["trials"] if view.merged else [f"trial_{i:03d}" for i in view.shown]
+        contents = ["+ $origin/world/**"] + [f"+ $origin/{t}/**" for t in trials]
+        left.append(rrb.Spatial3DView(origin=f"{p}/scene", contents=contents, name="scene", eye_controls=eye))
+        shares.append(3)
+    left.append(rrb.TextDocumentView(origin=f"{p}/info", name="summary"))
+    shares.append(2)
+    right_box = rrb.Grid(*right, grid_columns=2) if len(right) > 3 else rrb.Vertical(*right)
+    return rrb.Horizontal(
+        rrb.Vertical(*left, row_shares=shares),
+        right_box,
+        column_shares=[5, 7],
+        name=name or view.title,
+    )
 
 
-def _wrap(tabs: Sequence[rrb.Container]) -> rrb.Blueprint:
-    body = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs)
+def _find(views: Sequence[RunView], active: str | None) -> RunView | None:
+    if active is None:
+        return None
+    for v in views:
+        if active in (v.title, v.prefix, f"{v.task}/{v.controller}"):
+            return v
+    raise KeyError(f"no run {active!r} in the recording (runs: {', '.join(v.title for v in views)})")
+
+
+def blueprint_of(views: Sequence[RunView], active: str | None = None) -> rrb.Blueprint:
+    """Returns the layout of a recording: nested tabs, plant > task > controller (a level
+    with one entry is left out), ``active`` (a run's title ``task · controller`` or entity
+    path) selected, else the first run; the ``sim_time`` timeline selected."""
+    views = sorted(views, key=lambda v: v.order)
+    chosen = _find(views, active) or views[0]
+    tree: dict[str, dict[str, list[RunView]]] = {}
+    for v in views:
+        plant, _, rest = v.task.partition("/")
+        tree.setdefault(plant, {}).setdefault(rest or plant, []).append(v)
+
+    def tabs(items: list[tuple[str, Any]], selected: str, name: str | None = None) -> Any:
+        if len(items) == 1:
+            return items[0][1]
+        keys = [k for k, _ in items]
+        return rrb.Tabs(*(c for _, c in items), active_tab=keys.index(selected), name=name)
+
+    c_plant, _, c_rest = chosen.task.partition("/")
+    plants = []
+    for plant, tasks in tree.items():
+        task_items = []
+        for task, runs in tasks.items():
+            # A tab is named for what its strip does not already say.
+            if len(runs) > 1:
+                names = [v.controller for v in runs]
+            else:
+                names = [f"{task} · {runs[0].controller}" if len(tasks) > 1 else runs[0].title]
+            ctrl = [(v.controller, run_container(v, name=n)) for v, n in zip(runs, names, strict=True)]
+            pick = chosen.controller if (plant, task) == (c_plant, c_rest or c_plant) else runs[0].controller
+            task_items.append((task, tabs(ctrl, pick, task if len(tasks) > 1 else runs[0].task)))
+        pick = (c_rest or c_plant) if plant == c_plant else next(iter(tasks))
+        plants.append((plant, tabs(task_items, pick, plant)))
+    body = tabs(plants, c_plant)
     return rrb.Blueprint(body, rrb.TimePanel(timeline="sim_time"), collapse_panels=False)
+
+
+def blueprint(runs: Iterable[Run], scene: bool = True) -> rrb.Blueprint:
+    """Returns the layout of a recording of ``runs`` (trials 1, 2 and the last shown),
+    before their scenes are known (no camera framing; a :class:`Recording` sends the
+    framed one when it closes)."""
+    return blueprint_of([replace(run_view(r, order=i), scene=scene) for i, r in enumerate(runs)])
+
+
+def recording_views(path: str | Path) -> list[RunView]:
+    """Reads the :class:`RunView` of every run of an ``.rrd`` (its recording properties)."""
+    views = []
+    for chunk in rr.chunk.RrdReader(str(path)).store().stream().to_chunks():
+        if chunk.entity_path != f"/__properties/{VIEW_PROPERTY}":
+            continue
+        batch = chunk.to_record_batch()
+        if VIEW_PROPERTY in batch.schema.names:
+            for cell in batch.column(VIEW_PROPERTY).to_pylist():
+                views += [RunView.from_json(json.dumps(v)) for v in json.loads(cell[0])] if cell else []
+    return sorted(views, key=lambda v: v.order)
+
+
+def recording_blueprint(path: str | Path, active: str | None = None) -> rrb.Blueprint:
+    """Rebuilds the blueprint of a recording written by this module, ``active`` selected
+    (a run's title or entity path; KeyError naming the runs if it has none such)."""
+    views = recording_views(path)
+    if not views:
+        raise KeyError(f"{path}: no run views in the recording (written by an older ilc_mj?)")
+    return blueprint_of(views, active)
+
+
+def send_blueprint(url: str, path: str | Path, bp: rrb.Blueprint) -> None:
+    """Sends ``bp`` to the viewer(s) of a gRPC server (``rerun+http://…/proxy``) that show
+    the recording at ``path``, as its active blueprint."""
+    entry = rr.chunk.RrdReader(str(path)).recordings()[0]
+    stream = rr.RecordingStream(entry.application_id, recording_id=entry.recording_id, send_properties=False)
+    stream.connect_grpc(url)
+    try:
+        stream.send_blueprint(bp, make_active=True, make_default=False)
+        stream.flush()
+    finally:
+        stream.disconnect()
 
 
 class LiveRun:
@@ -615,7 +1399,8 @@ class LiveRun:
 
     Pass :attr:`env` (the task's environment wrapped in a :class:`SceneRecorder` that
     keeps every trial) and :meth:`on_trial` to ``run_controller``; :meth:`close` at the
-    end (an ``.rrd`` is renamed into place only then).
+    end (an ``.rrd`` is renamed into place only then). Every trial is logged; the views
+    show trials 1, 2 and the latest, earlier ones as ghosts in the 3D scene.
     """
 
     def __init__(
@@ -636,17 +1421,29 @@ class LiveRun:
         self.logger: RunLogger | None = None
         self.logged = 0
 
+    def _shown(self, iterations: int) -> tuple[int, ...]:
+        return scene_trials(iterations)
+
     def on_trial(self, run: Run) -> None:
-        """Logs the trials of ``run`` not logged yet (called after every trial)."""
+        """Logs the trials of ``run`` not logged yet (called after every trial) and
+        re-colours the trials shown before (the latest is the last colour)."""
         if self.logger is None:
             self.logger = RunLogger(self.recording.stream, run, self.env.geometry)
         for trial in range(self.logged + 1, run.iterations + 1):
-            self.logger.log_trial(run, trial, self.env.poses(trial))
+            shown = self._shown(trial)
+            self.logger.log_trial(run, trial, self.env.poses(trial), rank=len(shown) - 1, shown=len(shown))
             self.logged = trial
-        shown = [i for i in (1, 2, run.iterations) if i <= run.iterations]
-        self.recording.send_blueprint(
-            _wrap([run_blueprint(self.task, self.controller, sorted(set(shown)), tuple(run.signals))])
+        shown = self._shown(run.iterations)
+        for rank, trial in enumerate(shown):
+            self.logger.style_trial(run, trial, rank, len(shown), ghost=trial != shown[-1])
+        self.logger.log_convergence(run)
+        scene = self.env.scene()
+        view = run_view(
+            run, shown, Scene(scene.geometry, {i: scene.trials[i] for i in shown if i in scene.trials})
         )
+        self.logger.log_view(view)
+        if self.recording.path is None:  # a viewer: show the new trial now (a file gets one, at close)
+            self.recording.send_blueprint(blueprint_of([view]))
 
     def close(self, run: Run | None = None, keep: bool = True) -> Path | None:
         """Logs the run's summary and closes the recording; returns the ``.rrd`` path."""
@@ -659,8 +1456,7 @@ class LiveRun:
 
 def write_recording(path: str | Path, runs: Sequence[tuple[Run, Scene | None]], recording_id: str) -> Path:
     """Logs finished runs (with their scenes) into one ``.rrd`` file, atomically."""
-    bp = blueprint([r for r, _ in runs], scene=any(s is not None for _, s in runs))
-    with Recording(recording_id, path=path, blueprint=bp) as rec:
+    with Recording(recording_id, path=path) as rec:
         for run, scene in runs:
             RunLogger(rec.stream, run, None if scene is None else scene.geometry).log_run(run, scene)
     return Path(path)
