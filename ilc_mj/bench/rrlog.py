@@ -1388,7 +1388,7 @@ def send_blueprint(url: str, path: str | Path, bp: rrb.Blueprint) -> None:
     stream = rr.RecordingStream(entry.application_id, recording_id=entry.recording_id, send_properties=False)
     stream.connect_grpc(url)
     try:
-        stream.send_blueprint(bp, make_active=True, make_default=False)
+        stream.send_blueprint(bp, make_active=True, make_default=True)
         stream.flush()
     finally:
         stream.disconnect()
