@@ -80,7 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--quiet", type=float, default=5.0, help="seconds of an unchanged page that mean loaded"
     )
-    parser.add_argument("--settle", type=float, default=4.0, help="seconds to wait before a screenshot")
+    parser.add_argument(
+        "--settle", type=float, default=4.0, help="seconds of an unchanged page before a screenshot"
+    )
     args = parser.parse_args(argv)
     # A SIGTERM (timeout, kill) unwinds like Ctrl-C, so the servers below are stopped.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
@@ -147,11 +149,12 @@ def main(argv: list[str] | None = None) -> int:
                 raise SystemExit(f"view_recording: {e['message']}")
             return e
 
-        def shoot(name: str) -> Path:
-            browser.stdin.write(f"shot {name} {args.settle}\n")
+        def shoot(name: str, change: bool) -> Path:
+            browser.stdin.write(f"shot {name} {args.settle} {int(change)}\n")
             browser.stdin.flush()
             e = event()
-            print(f"  screenshot {e['path']}")
+            note = "" if e["changed"] else " (the page did not change: is the tab in the recording?)"
+            print(f"  screenshot {e['path']} after {e['wait_s']:.1f} s{note}")
             return Path(e["path"])
 
         started = event()
@@ -164,10 +167,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  the page changed at {loaded['changes']} s")
         for w in loaded.get("warnings", []):
             print(f"  viewer: {w}")
-        shoot("open")
+        shoot("open", change=False)
+        views = rrlog.recording_views(args.recording)
+        shown = views[0] if views else None  # the tab the recording opens on
         for tab, bp in blueprints.items():
             rrlog.send_blueprint(grpc_url, args.recording, bp)
-            shoot(shot_name(tab))
+            wanted = rrlog.find_view(views, tab)
+            shoot(shot_name(tab), change=wanted != shown)
+            shown = wanted
         browser.stdin.write("quit\n")
         browser.stdin.flush()
         browser.wait(timeout=60)

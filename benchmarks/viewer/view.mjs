@@ -5,8 +5,9 @@
 //   node view.mjs URL GRPC_PORT OUT_DIR WIDTHxHEIGHT TIMEOUT_S QUIET_S
 //
 // stdout, one JSON object a line: {"event": "started" | "loaded" | "shot" | "error", ...}.
-// stdin, one line each: "shot NAME SETTLE_S" (screenshot OUT_DIR/NAME.png after the page
-// has been idle SETTLE_S seconds) or "quit".
+// stdin, one line each: "shot NAME SETTLE_S CHANGE" (screenshot OUT_DIR/NAME.png once the
+// page has not changed for SETTLE_S seconds; CHANGE = 1: first wait, up to TIMEOUT_S, for
+// it to change: a new blueprint was sent) or "quit".
 //
 // "Loaded": the viewer streams the recording from rerun's gRPC server (port GRPC_PORT);
 // Chromium's network events count its bytes, but the browser buffers them long before
@@ -112,27 +113,28 @@ async function main() {
 
   const lines = readline.createInterface({ input: process.stdin });
   for await (const line of lines) {
-    const [cmd, name, settle] = line.trim().split(/\s+/);
+    const [cmd, name, settle, change] = line.trim().split(/\s+/);
     if (cmd === "quit") break;
     if (cmd !== "shot") continue;
-    // Let the viewer apply what it was sent (a new blueprint: the page changes), then
-    // wait until the page has not changed for SETTLE_S seconds.
+    // A new blueprint is ingested like data (a bench's takes a while): wait for the page
+    // to change, then until it has not changed for SETTLE_S seconds.
     const start = now();
     let last = await page.screenshot({ encoding: "binary" });
     let since = now();
-    let changed = false;
-    while (now() - start < 120) {
+    let changed = change !== "1";
+    while (now() - start < Number(timeoutS)) {
       await sleep(500);
       const shot = await page.screenshot({ encoding: "binary" });
       if (Buffer.compare(shot, last) !== 0) {
         changed = true;
         since = now();
         last = shot;
-      } else if ((changed || now() - start > 2 * Number(settle)) && now() - since >= Number(settle)) break;
+      } else if (changed && now() - since >= Number(settle)) break;
     }
+    if (!changed) warnings.push(`${name}: the page did not change in ${timeoutS} s`);
     const file = path.join(outDir, `${name}.png`);
     fs.writeFileSync(file, last);
-    say({ event: "shot", name, path: file });
+    say({ event: "shot", name, path: file, wait_s: now() - start, changed });
   }
   return 0;
 }

@@ -1307,7 +1307,9 @@ def run_container(view: RunView, name: str | None = None) -> rrb.Container:
     )
 
 
-def _find(views: Sequence[RunView], active: str | None) -> RunView | None:
+def find_view(views: Sequence[RunView], active: str | None) -> RunView | None:
+    """The run named ``active`` (its title ``task · controller``, entity path or
+    ``task/controller``); None for None; KeyError naming the runs if none matches."""
     if active is None:
         return None
     for v in views:
@@ -1321,7 +1323,7 @@ def blueprint_of(views: Sequence[RunView], active: str | None = None) -> rrb.Blu
     with one entry is left out), ``active`` (a run's title ``task · controller`` or entity
     path) selected, else the first run; the ``sim_time`` timeline selected."""
     views = sorted(views, key=lambda v: v.order)
-    chosen = _find(views, active) or views[0]
+    chosen = find_view(views, active) or views[0]
     tree: dict[str, dict[str, list[RunView]]] = {}
     for v in views:
         plant, _, rest = v.task.partition("/")
