@@ -47,7 +47,7 @@ from ilc_mj.control.policies.quadrotor import (
     GimbalILCGains,
     GimbalILCPolicy,
 )
-from ilc_mj.control.policies.variants import GRADIENT_STEPS, MODELS, min_error_step
+from ilc_mj.control.policies.variants import GRADIENT_STEPS, ModelChoice, min_error_step
 from ilc_mj.env.references import Hold
 from ilc_mj.plants import plant_module
 from ilc_mj.schema import bounds
@@ -144,21 +144,11 @@ class ClosedLoopGains:
 
 
 @dataclass(frozen=True)
-class ModelFields(ClosedLoopGains):
-    """What the model-based laws share besides. ``model``: the closed-loop model, ``lti``
-    about hover / rest or ``ltv`` about the nominal closed-loop trajectory (linearised once,
-    after trial 1); ``model_error_mass``: every mass, inertia and armature of the
-    controller's model copy × (1 + x); ``model_error_gain``: its rotor gains × (1 + x) (the
-    plant is untouched)."""
-
-    model: str = "lti"
-    model_error_mass: float = field(default=0.0, metadata=bounds(lo=-1.0, lo_open=True))
-    model_error_gain: float = field(default=0.0, metadata=bounds(lo=-1.0, lo_open=True))
-
-    def __post_init__(self):
-        super().__post_init__()
-        if self.model not in MODELS:
-            raise ValueError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
+class ModelFields(ModelChoice, ClosedLoopGains):
+    """What the model-based laws share besides (:class:`ModelChoice`): ``model`` is the
+    closed-loop model, ``lti`` about hover / rest or ``ltv`` about the nominal closed-loop
+    trajectory (linearised once, after trial 1); ``model_error_gain`` scales the rotor
+    gains of the controller's copy."""
 
 
 @dataclass(frozen=True)

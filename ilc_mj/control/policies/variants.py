@@ -215,20 +215,30 @@ class ServoGains:
 
 
 @dataclass(frozen=True)
-class ModelGains(ServoGains):
-    """What the model-based variants share besides: ``model`` (``"lti"`` about the initial
-    equilibrium, ``"ltv"`` about the last trial, module docstring); ``model_error_mass``:
-    every mass, inertia and armature of the controller's model copy scaled by 1 + x;
-    ``model_error_gain``: its actuator gains by 1 + x (both > −1; the plant is untouched)."""
+class ModelChoice:
+    """The model fields every model-based law has, on the servos and on the rotorcraft's
+    closed loop (put it first among the bases: its check runs after theirs): ``model``
+    (``"lti"`` or ``"ltv"``), ``model_error_mass`` (every mass, inertia and armature of the
+    controller's model copy scaled by 1 + x) and ``model_error_gain`` (its actuator gains by
+    1 + x); both > −1, the plant is untouched."""
 
     model: str = "lti"
     model_error_mass: float = field(default=0.0, metadata=bounds(lo=-1.0, lo_open=True))
     model_error_gain: float = field(default=0.0, metadata=bounds(lo=-1.0, lo_open=True))
 
     def __post_init__(self):
-        super().__post_init__()
+        parent = getattr(super(), "__post_init__", None)
+        if parent is not None:
+            parent()
         if self.model not in MODELS:
             raise ValueError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
+
+
+@dataclass(frozen=True)
+class ModelGains(ModelChoice, ServoGains):
+    """What the model-based variants share besides (:class:`ModelChoice`): ``model`` is
+    ``"lti"`` about the initial equilibrium or ``"ltv"`` about the last trial (module
+    docstring)."""
 
 
 @dataclass(frozen=True)
