@@ -61,6 +61,7 @@ import copy
 import dataclasses
 import difflib
 import math
+import numbers
 import re
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -68,6 +69,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
+
+import numpy as np
 
 from ilc_mj.control.registry import get_law, law_names
 from ilc_mj.env import references
@@ -87,6 +90,12 @@ from ilc_mj.schema import check_keys, from_table
 
 #: the plant layer's file name in ``tasks/<plant>/``; never a task
 DEFAULTS_FILE = "defaults.toml"
+#: a plant's named condition sets, ``tasks/<plant>/conditions.toml``; never a task
+CONDITIONS_FILE = "conditions.toml"
+#: the built-in condition set: the tasks as they are (identically reset, noise-free)
+NO_CONDITIONS = "none"
+#: the table of a conditions.toml that is not a set: what the bench's "Robustness" runs
+ROBUSTNESS = "robustness"
 #: the source label of overrides (``--set``, keyword arguments of :func:`load_task`)
 OVERRIDE = "--set"
 #: the source label of a gain nobody sets: the law's gains dataclass default
@@ -134,6 +143,11 @@ _CONTROLLER_KEYS = {
 # keys of one table that say the same thing: a layer giving one replaces the others
 _ALTERNATIVES = (frozenset({"tolerance", "tolerance_deg"}),)
 _REMOVE = object()  # an override that deletes a key (``deadzone=False``)
+#: the longest controller name: it is part of file names (``<task>__<controller>.npz``)
+MAX_NAME = 64
+_NAME = re.compile(rf"[A-Za-z0-9][A-Za-z0-9_-]{{0,{MAX_NAME - 1}}}")
+#: the most control steps in a trial (T = N·Δ; 10⁷ steps are hours of simulation)
+MAX_HORIZON_STEPS = 10_000_000
 
 KeyPath = tuple[str, ...]  # a key's path in the task table: ("controllers", "ilc", "l_xy")
 
@@ -257,9 +271,20 @@ def _nest(overrides: Mapping[str, Any]) -> dict[str, Any]:
     nested: dict[str, Any] = {}
     for key, value in overrides.items():
         parts = key.split(".")
+        if not all(parts):
+            raise ConfigError(OVERRIDE, key, "empty part in a dotted key")
         node = nested
-        for part in parts[:-1]:
+        for n, part in enumerate(parts[:-1]):
             node = node.setdefault(part, {})
+            if not isinstance(node, dict):  # deadzone=false, then deadzone.b_r=0.3
+                head = ".".join(parts[: n + 1])
+                raise ConfigError(
+                    OVERRIDE, key, f"{head} is also set to {node!r}: set {head} or keys inside it, not both"
+                )
+        if isinstance(node.get(parts[-1]), dict) and not isinstance(value, Mapping):
+            raise ConfigError(
+                OVERRIDE, key, f"keys inside {key} are also set: set {key} or keys inside it, not both"
+            )
         node[parts[-1]] = value
     if nested.get("disturbances") is False:
         nested["disturbances"] = []
@@ -276,7 +301,12 @@ def _tolerance(table: Mapping, where: str, prefix: str, angular: bool, default: 
         raise ConfigError(where, f"{prefix}tolerance", "give 'tolerance' or 'tolerance_deg', not both")
     if "tolerance_deg" in table:
         if not angular:
-            raise ConfigError(where, f"{prefix}tolerance_deg", "only for angle outputs; use 'tolerance'")
+            raise ConfigError(
+                where,
+                f"{prefix}tolerance_deg",
+                f"only where every output is an angle (not every one is here); use 'tolerance', "
+                f"got {table['tolerance_deg']!r}",
+            )
         value, key, scale = table["tolerance_deg"], "tolerance_deg", math.pi / 180.0
     elif "tolerance" in table:
         value, key, scale = table["tolerance"], "tolerance", 1.0
@@ -284,12 +314,23 @@ def _tolerance(table: Mapping, where: str, prefix: str, angular: bool, default: 
         return default
     else:
         raise ConfigError(where, f"{prefix}tolerance", "is required")
-    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-        raise ConfigError(where, f"{prefix}{key}", f"must be a number > 0, got {value!r}")
+    if not _is_real(value) or not 0 < value < math.inf:
+        raise ConfigError(where, f"{prefix}{key}", f"must be a number > 0 and finite, got {value!r}")
     return float(value) * scale
 
 
-def _disturbance(table: Any, where: str, prefix: str) -> DisturbanceSpec | None:
+def _is_real(value: Any) -> bool:
+    """True for a real number (numpy's too), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def _is_int(value: Any) -> bool:
+    """True for an integer (numpy's too), not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
+
+
+def _disturbance(table: Any, where: str, prefix: str) -> tuple[DisturbanceSpec, bool]:
+    """Returns a disturbance, validated whether or not it is enabled, and its ``enabled``."""
     if not isinstance(table, Mapping):
         raise ConfigError(where, prefix, f"must be a table, got {table!r}")
     kind = table.get("type")
@@ -326,14 +367,29 @@ def _disturbance(table: Any, where: str, prefix: str) -> DisturbanceSpec | None:
     else:
         key = "mass" if kind == "payload" else "scale"
         raw = table.get(key)
-        if isinstance(raw, bool) or not isinstance(raw, int | float) or not raw > 0:
-            raise ConfigError(where, f"{prefix}.{key}", f"must be a number > 0, got {raw!r}")
+        if not _is_real(raw) or not 0 < raw < math.inf:
+            raise ConfigError(where, f"{prefix}.{key}", f"must be a number > 0 and finite, got {raw!r}")
         value = float(raw)
-    if not enabled:
-        return None
-    return DisturbanceSpec(
+    spec = DisturbanceSpec(
         type=kind, target=target, signals=MappingProxyType(signals), value=value, note=note
     )
+    return spec, enabled
+
+
+def _check_finite(traj: Any, t: np.ndarray, where: str, key: str, orders: Sequence[int] = (0,)) -> None:
+    """Rejects a trajectory whose value (or derivative of order in ``orders``) is not
+    finite at some sample time ``t`` (s)."""
+    for order in orders:
+        what = ("value", "rate", "acceleration")[order]
+        try:
+            with np.errstate(all="ignore"):
+                values = np.broadcast_to(np.asarray(traj.evaluate(t, order), dtype=float), t.shape)
+        except OverflowError:  # a Python float's power (omega**2) raises instead of giving inf
+            raise ConfigError(where, key, f"its {what} overflows (a parameter too large)") from None
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            k = int(bad[0])
+            raise ConfigError(where, key, f"its {what} is not finite at t = {t[k]:g} s: {float(values[k])!r}")
 
 
 def _dotted(path: KeyPath) -> str:
@@ -359,6 +415,7 @@ def _controllers(
     for name, raw in table.items():
         prefix = f"controllers.{name}"
         at: KeyPath = ("controllers", name)
+        check_controller_name(name, where, prefix)
         if not isinstance(raw, Mapping):
             raise ConfigError(where, prefix, f"must be a table, got {raw!r}")
         law = raw.get("law")
@@ -393,8 +450,9 @@ def _controllers(
                 origin[key] = src
         gains = from_table(gains_cls, gains_table, where, prefix)
         iterations = raw.get("iterations", DEFAULT_ITERATIONS)
-        if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
+        if not _is_int(iterations) or iterations < 1:
             raise ConfigError(where, f"{prefix}.iterations", f"must be an integer >= 1, got {iterations!r}")
+        iterations = int(iterations)
         tolerance = _tolerance(raw, where, f"{prefix}.", angular, task_tolerance)
         expect = None
         if "expect" in raw:
@@ -447,6 +505,20 @@ def _controllers(
             sources=MappingProxyType(provenance),
         )
     return out
+
+
+def check_controller_name(name: Any, where: str, key: str = "controllers") -> str:
+    """Returns ``name`` if it may name a controller. A controller name is part of file
+    names (``runs/<task>__<name>.json``), so it is letters, digits, ``_`` and ``-`` only
+    (no ``..``, ``/`` or control characters), at most ``MAX_NAME`` characters."""
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise ConfigError(
+            where,
+            key,
+            f"controller names are file names: letters, digits, _ and - (starting with a letter or "
+            f"digit), at most {MAX_NAME} characters, got {name!r}",
+        )
+    return name
 
 
 def controller_overrides(controller: str, sets: Mapping[str, Any]) -> dict[str, Any]:
@@ -503,11 +575,14 @@ def parse_task(
         return value
 
     dt = raw.get("control_timestep")
-    if isinstance(dt, bool) or not isinstance(dt, int | float) or not 0 < dt <= 1.0:
+    if not _is_real(dt) or not 0 < dt <= 1.0:
         raise ConfigError(where, "control_timestep", f"must be a number in (0, 1] s, got {dt!r}")
     steps = raw.get("horizon_steps")
-    if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= 10_000_000:
-        raise ConfigError(where, "horizon_steps", f"must be an integer >= 1, got {steps!r}")
+    if not _is_int(steps) or not 1 <= steps <= MAX_HORIZON_STEPS:
+        raise ConfigError(
+            where, "horizon_steps", f"must be an integer in [1, {MAX_HORIZON_STEPS}], got {steps!r}"
+        )
+    steps = int(steps)
 
     model = from_table(module.ModelOptions, raw.get("model"), where, "model")
     sensing = from_table(SensingSpec, raw.get("sensing"), where, "sensing")
@@ -532,6 +607,13 @@ def parse_task(
     deadzone = None
     if "deadzone" in raw:
         deadzone = from_table(DeadZoneSpec, raw["deadzone"], where, "deadzone")
+        if not deadzone.actuators:
+            raise ConfigError(where, "deadzone.actuators", "is empty: name the actuators it acts on")
+        twice = sorted({a for a in deadzone.actuators if deadzone.actuators.count(a) > 1})
+        if twice:
+            raise ConfigError(
+                where, "deadzone.actuators", f"lists {twice[0]!r} twice, got {list(deadzone.actuators)!r}"
+            )
         for act in deadzone.actuators:
             if act not in module.ACTUATORS:
                 raise ConfigError(
@@ -542,14 +624,20 @@ def parse_task(
         if not deadzone.enabled:
             deadzone = None
 
+    # every signal finite at every sample time (derivatives too, for the reference): finite
+    # parameters may still overflow (amplitude 1e308 plus offset 1e308)
+    t_k = np.arange(steps) * float(dt)
+    for ch, traj in reference.items():
+        _check_finite(traj, t_k, where, f"reference.{ch}", orders=(0, 1, 2))
+    for a, traj in open_loop.items():
+        _check_finite(traj, t_k, where, f"open_loop.{a}")
+
     dist_list = raw.get("disturbances", [])
     if not isinstance(dist_list, list):
         raise ConfigError(where, "disturbances", f"must be an array of tables, got {dist_list!r}")
     disturbances = []
     for k, table in enumerate(dist_list):
-        spec = _disturbance(table, where, f"disturbances[{k}]")
-        if spec is None:
-            continue
+        spec, enabled = _disturbance(table, where, f"disturbances[{k}]")
         known = module.ACTUATORS if spec.type in ("input", "actuator_gain") else module.BODIES
         if spec.target not in known:
             key_name = "actuator" if spec.type in ("input", "actuator_gain") else "body"
@@ -558,10 +646,13 @@ def parse_task(
                 f"disturbances[{k}].{key_name}",
                 f"unknown {key_name} {spec.target!r} (known: {', '.join(known)})",
             )
-        disturbances.append(spec)
+        for name, traj in spec.signals.items():
+            _check_finite(traj, t_k, where, f"disturbances[{k}].{name}")
+        if enabled:  # a disabled one is still checked: switching it on must not fail later
+            disturbances.append(spec)
 
-    any_angular = any(angular)
-    tolerance = _tolerance(raw, where, "", any_angular, None)
+    all_angular = all(angular)  # tolerance_deg: only where every output is an angle
+    tolerance = _tolerance(raw, where, "", all_angular, None)
     context = LawContext(
         plant=plant,
         deadzone=deadzone,
@@ -574,7 +665,7 @@ def parse_task(
             }
         ),
     )
-    controllers = _controllers(raw.get("controllers", {}), where, any_angular, tolerance, context, sources)
+    controllers = _controllers(raw.get("controllers", {}), where, all_angular, tolerance, context, sources)
 
     return TaskSpec(
         name=name,
@@ -609,6 +700,12 @@ def read_toml(path: Path) -> dict[str, Any]:
             return tomllib.load(f)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(str(path), "", f"invalid TOML: {err}") from None
+    except UnicodeDecodeError as err:  # Latin-1, UTF-16, binary: TOML is UTF-8
+        raise ConfigError(
+            str(path), "", f"not UTF-8 text (byte {err.start}: {err.object[err.start : err.start + 1]!r})"
+        ) from None
+    except RecursionError:  # tomllib parses nested arrays and tables recursively
+        raise ConfigError(str(path), "", "invalid TOML: nested too deep") from None
     except OSError as err:
         raise ConfigError(str(path), "", f"cannot read: {err.strerror}") from None
 
@@ -620,7 +717,7 @@ def task_names() -> list[str]:
     return sorted(
         p.relative_to(root).with_suffix("").as_posix()
         for p in root.glob("*/*.toml")
-        if p.name != DEFAULTS_FILE
+        if p.name not in (DEFAULTS_FILE, CONDITIONS_FILE)
     )
 
 
@@ -658,8 +755,8 @@ def read_layers(name_or_path: str | Path, **overrides: Any) -> TaskLayers:
         path = task_path(text)
         name = text
     where = _label(path)
-    if path.name == DEFAULTS_FILE:
-        raise ConfigError(where, "", f"a plant's {DEFAULTS_FILE} is not a task")
+    if path.name in (DEFAULTS_FILE, CONDITIONS_FILE):
+        raise ConfigError(where, "", f"a plant's {path.name} is not a task")
     raw = references.anchor_files(read_toml(path), path.parent)  # data files: beside the task file
     plant = overrides.get("plant", raw.get("plant"))
     if plant not in plant_names():
@@ -717,6 +814,81 @@ def load_task(name_or_path: str | Path, **overrides: Any) -> TaskSpec:
     (``load_task("srv02_rigid/sine", **{"deadzone.b_r": 0.3})``).
     """
     return build_task(read_layers(name_or_path, **overrides))
+
+
+# --- named condition sets --------------------------------------------------------------
+
+
+def conditions_path(plant: str) -> Path:
+    """Returns ``tasks/<plant>/conditions.toml``, the plant's named condition sets."""
+    return tasks_dir() / plant / CONDITIONS_FILE
+
+
+def _flatten(table: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def condition_sets(plant: str) -> dict[str, dict[str, Any]]:
+    """Returns a plant's named condition sets, ``none`` first: name -> its task-key
+    overrides (``conditions.noise.servo_angle.std`` …, as ``load_task`` takes them).
+
+    A set is a table of ``tasks/<plant>/conditions.toml`` holding ``[conditions]`` keys of a
+    task (and an optional ``note``); the table ``robustness`` is not a set
+    (:func:`robustness_plan`). ``none`` is built in: no conditions."""
+    path = conditions_path(plant)
+    sets: dict[str, dict[str, Any]] = {NO_CONDITIONS: {}}
+    raw = read_toml(path) if path.is_file() else {}
+    for name, table in raw.items():
+        if name == ROBUSTNESS:
+            continue
+        if not isinstance(table, Mapping) or name == NO_CONDITIONS:
+            why = "is built in" if name == NO_CONDITIONS else "must be a table of [conditions] keys"
+            raise ConfigError(_label(path), name, f"{name!r} {why}")
+        keys = {k: v for k, v in table.items() if k != "note"}
+        sets[name] = _flatten(keys, "conditions.")
+    return sets
+
+
+def condition_overrides(plant: str, name: str) -> dict[str, Any]:
+    """Returns the task-key overrides of condition set ``name`` of ``plant``; an unknown
+    name is a one-line ConfigError listing the known ones."""
+    sets = condition_sets(plant)
+    if name not in sets:
+        raise ConfigError(
+            _label(conditions_path(plant)), name, f"unknown condition set (known: {', '.join(sets)})"
+        )
+    return dict(sets[name])
+
+
+def condition_note(plant: str, name: str) -> str:
+    """Returns the ``note`` of a plant's condition set ("" for ``none`` or none given)."""
+    path = conditions_path(plant)
+    table = read_toml(path).get(name, {}) if path.is_file() and name != NO_CONDITIONS else {}
+    return str(table.get("note", "")) if isinstance(table, Mapping) else ""
+
+
+def robustness_plan(plant: str) -> dict[str, list[str]]:
+    """Returns the plant's default conditions for the bench report's "Robustness" section,
+    the ``[robustness]`` table of its conditions.toml: ``tasks`` (case names of the plant),
+    ``controllers`` and ``conditions`` (set names); empty lists where it has none."""
+    path = conditions_path(plant)
+    table = read_toml(path).get(ROBUSTNESS, {}) if path.is_file() else {}
+    out: dict[str, list[str]] = {}
+    for key in ("tasks", "controllers", "conditions"):
+        value = table.get(key, [])
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(_label(path), f"{ROBUSTNESS}.{key}", f"{value!r}: expected a list of names")
+        out[key] = value
+    unknown = set(table) - set(out)
+    if unknown:
+        raise ConfigError(_label(path), f"{ROBUSTNESS}.{sorted(unknown)[0]}", "unknown key")
+    return out
 
 
 # --- ilc-mj show -----------------------------------------------------------------------

@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import types
 import typing
 from collections.abc import Mapping
 from typing import Any, TypeVar
+
+import numpy as np
 
 from ilc_mj.errors import ConfigError
 
@@ -36,6 +39,10 @@ def _type_name(tp: Any) -> str:
     return getattr(tp, "__name__", str(tp))
 
 
+def _is_number(value: Any, kind: type) -> bool:
+    return isinstance(value, kind) and not isinstance(value, bool | np.bool_)
+
+
 def _coerce(value: Any, tp: Any, where: str, key: str) -> Any:
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
@@ -45,20 +52,23 @@ def _coerce(value: Any, tp: Any, where: str, key: str) -> Any:
         return _coerce(value, args[0], where, key)
     if origin is tuple:
         (item, _ellipsis) = typing.get_args(tp)
-        if isinstance(value, str | int | float) and not isinstance(value, bool):
+        if isinstance(value, str) or _is_number(value, numbers.Real):
             value = [value]
         if not isinstance(value, list | tuple):
             raise ConfigError(where, key, f"must be a list of {_type_name(item)}, got {value!r}")
         return tuple(_coerce(v, item, where, key) for v in value)
+    # numpy's scalars are numbers too (np.int64 from an array, np.float32); bools are not
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        if not _is_number(value, numbers.Real) or not math.isfinite(value):
             raise ConfigError(where, key, f"must be a finite number, got {value!r}")
         return float(value)
     if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if not _is_number(value, numbers.Integral):
             raise ConfigError(where, key, f"must be an integer, got {value!r}")
-        return value
+        return int(value)
     if tp is bool:
+        if isinstance(value, np.bool_):
+            value = bool(value)
         if not isinstance(value, bool):
             raise ConfigError(where, key, f"must be true or false, got {value!r}")
         return value
