@@ -100,10 +100,9 @@ def test_a_mujoco_warning_diverges_the_same_trial_on_both_paths(controller):
         run = run_trials(env, policy, 3, outputs=spec.outputs, on_trial=poison, path=path)
         results.append((run.status, run.message, run.iterations))
     assert results[0] == results[1]
-    assert results[1][0] == "diverged" and results[1][1].startswith(
-        "trial 2 diverged: Physics state is invalid"
-    )
-    assert "mjWARN_BADCTRL" in results[1][1] and results[1][2] == 1
+    # the policy's NaN control is caught before MuJoCo flags it (mjWARN_BADCTRL)
+    assert results[1][0] == "diverged" and results[1][2] == 1
+    assert results[1][1] == "diverged at trial 2, t = 0.1 s (step 50): control [nan] non-finite"
 
 
 @pytest.mark.parametrize("controller", ["pd", "adaptive"])

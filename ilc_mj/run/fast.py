@@ -33,12 +33,15 @@ Wrappers: the dead-zone wrapper is applied here; a wrapper that watches the phys
 bench's scene recorder) takes part by defining ``wrapped`` (the environment it wraps),
 ``watch_steps()`` (asked after its ``reset()``: does it follow this trial?) and
 ``after_step(last)`` (called after every control step of a followed trial, which then
-runs in the lean loop). Any other wrapper, or any other policy, keeps the run on the
+runs in the lean loop); one that also defines ``after_rollout(model, states, spec)`` is
+instead given a rollout trial's physics states after every control step ((N, nstate),
+``mj_getState`` of ``spec``), and the trial stays in the rollout. Any other wrapper, or any other policy, keeps the run on the
 dm_control path (:func:`plan_fast` says why).
 
-Failures are those of the dm_control path: a MuJoCo warning in a trial raises
-``PhysicsError`` with dm_control's message (checked once per trial: MuJoCo resets a bad
-state, so the rest of the trial stays finite and is discarded), and the outputs are
+Failures are those of the dm_control path: a non-finite control of the policy (before
+the dead-zone, :func:`check_finite`) raises :class:`NonFinite`, a MuJoCo warning in a trial
+``PhysicsError`` with dm_control's message (both checked once per trial: MuJoCo resets a
+bad state, so the rest of the trial stays finite and is discarded), and the outputs are
 checked for non-finite or runaway values after the trial.
 """
 
@@ -66,6 +69,23 @@ _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 class NotFast(Exception):
     """Raised by :func:`plan_fast` with the reason a run cannot take the fast path."""
+
+
+class NonFinite(FloatingPointError):
+    """A control or signal the policy emitted is NaN or infinite."""
+
+
+def check_finite(what: str, x: np.ndarray, t: np.ndarray) -> None:
+    """Raises :class:`NonFinite` naming the first sample of x (N, c) that is not finite:
+    ``t = 0.1 s (step 50): control [nan] non-finite``; t (N,) the sample times (s).
+
+    Controls are checked before the dead-zone: deadzone(NaN) is 0 V, so a NaN control
+    would play as a finite input and pass every check on the outputs."""
+    x = np.asarray(x, dtype=float).reshape(len(x), -1)
+    bad = ~np.isfinite(x)
+    if np.any(bad):
+        k = int(np.flatnonzero(np.any(bad, axis=1))[0])
+        raise NonFinite(f"t = {float(t[k]):.6g} s (step {k}): {what} {x[k].tolist()} non-finite")
 
 
 def check_outputs(y: np.ndarray, final: np.ndarray, limit: float) -> None:
@@ -142,7 +162,9 @@ class FastTrials:
     """Runs the trials of one policy on one environment (see the module docstring); made by
     :func:`plan_fast`. :meth:`trial` runs the next one."""
 
-    def __init__(self, outer, env, dz, watchers, policy: ILCPolicy, horizon: int, recorder, limit: float):
+    def __init__(
+        self, outer, env, dz, watchers, policy: ILCPolicy, horizon: int, recorder, limit: float, rollout=None
+    ):
         physics = env.physics
         task: TrackingTask = env.task
         self._outer, self._watchers, self._policy = outer, tuple(watchers), policy
@@ -179,7 +201,9 @@ class FastTrials:
         if self._generic:
             self._out_adr = physics.sensor_index(kind.OUTPUT_SENSORS)
             self._rate_adr = physics.sensor_index(kind.RATE_SENSORS)
-        self._rollout = None  # made at the first rollout trial
+        # what plays a rollout trial (``rollout(...)`` as mujoco.rollout.Rollout's): given by a
+        # batch of runs (ilc_mj.run.batch), else made at the first rollout trial
+        self._rollout = rollout
         self._buffers: tuple[np.ndarray, ...] = ()
 
     # --- one trial ------------------------------------------------------------------------
@@ -191,9 +215,14 @@ class FastTrials:
         watching = tuple(w for w in self._watchers if w.watch_steps())
         policy = self._policy
         policy.begin_trial()
-        planned = policy.planned_input() if self._generic and not watching else None
+        # a watcher that takes a rollout's states (after_rollout) leaves the trial in the rollout
+        stepping = [w for w in watching if not callable(getattr(w, "after_rollout", None))]
+        planned = policy.planned_input() if self._generic and not stepping else None
         if planned is not None:
             y, t, sensors = self._rollout_trial(np.asarray(planned, dtype=float))
+            after = self._buffers[2][0, self._n_sub - 1 :: self._n_sub]  # the state after each step
+            for w in watching:
+                w.after_rollout(self._model, after, _FULL)
             loop = "rollout"
         else:
             y, t, sensors = self._lean_trial(watching)
@@ -280,10 +309,13 @@ class FastTrials:
         finally:
             if collecting:
                 gc.enable()
+        t_axis = np.array(t_rows, dtype=float)
+        # the policy's own controls first: a NaN one is the cause of what MuJoCo flags next
+        check_finite("control", self._policy.trial_record()["u"], t_axis)
         self._check_warnings()
         y = stack_rows(y_rows, n)
         check_outputs(y, self._final_output(), self._limit)
-        return y, np.array(t_rows, dtype=float), (stack_rows(s_rows, n) if keep_sensors else None)
+        return y, t_axis, (stack_rows(s_rows, n) if keep_sensors else None)
 
     def _rollout_buffers(self, ncontrol: int) -> tuple[np.ndarray, ...]:
         m, steps = self._model, self._n * self._n_sub
@@ -326,19 +358,24 @@ class FastTrials:
         )  # fmt: skip
         # d is now at t_N with the sensors of the state before: dm_control's last mj_step1
         mujoco.mj_step1(m, d)
+        t = np.concatenate([state0[0, :1], states[0, n_sub - 1 : n * n_sub - 1 : n_sub, 0]])
+        check_finite("control", u, t)  # the planned input, before the dead-zone played it
         self._check_warnings()
         at = sensors[0, ::n_sub]  # (N, nsensordata): the sensors of the state at t_k
         y = task.quantise(at[:, self._out_adr])
         y_dot = at[:, self._rate_adr]
         check_outputs(y, self._final_output(), self._limit)
         policy.record_trial(u, self._y_d - y, self._yd_dot - y_dot)
-        t = np.concatenate([state0[0, :1], states[0, n_sub - 1 : n * n_sub - 1 : n_sub, 0]])
         return y, t, at
 
 
-def plan_fast(env, policy, horizon: int, recorder=None, divergence_limit: float = 1e6) -> FastTrials:
+def plan_fast(
+    env, policy, horizon: int, recorder=None, divergence_limit: float = 1e6, rollout=None
+) -> FastTrials:
     """Returns the fast path's runner of ``policy`` on ``env``, or raises :class:`NotFast`
-    saying why the run must take the dm_control path."""
+    saying why the run must take the dm_control path. ``rollout``: what plays its rollout
+    trials (an object with mujoco.rollout.Rollout's ``rollout`` method; default a
+    single-threaded Rollout)."""
     if not isinstance(policy, ILCPolicy):
         raise NotFast(f"the policy {type(policy).__name__} is not an ILCPolicy")
     base, dz, watchers = _unwrap(env)
@@ -362,4 +399,4 @@ def plan_fast(env, policy, horizon: int, recorder=None, divergence_limit: float 
         raise NotFast(
             f"{kind.__name__} drives {policy.n_actions} actuators, the model has {base.physics.model.nu}"
         )
-    return FastTrials(env, base, dz, watchers, policy, horizon, recorder, divergence_limit)
+    return FastTrials(env, base, dz, watchers, policy, horizon, recorder, divergence_limit, rollout)

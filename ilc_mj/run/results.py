@@ -53,9 +53,24 @@ def atomic_write(path: Path, write) -> None:
 
 
 def write_json(path: Path, data: Any) -> None:
-    """Writes ``data`` as indented JSON, atomically."""
-    text = json.dumps(data, indent=2, sort_keys=False, allow_nan=False, default=_json_default)
+    """Writes ``data`` as indented JSON, atomically. A non-finite number is written as
+    ``null``: JSON has no NaN, and a NaN is never reported as a number."""
+    text = json.dumps(finite_json(data), indent=2, sort_keys=False, allow_nan=False, default=_json_default)
     atomic_write(path, lambda f: f.write((text + "\n").encode()))
+
+
+def finite_json(data: Any) -> Any:
+    """Returns ``data`` with every non-finite float (NaN, ±inf; also in numpy scalars and
+    arrays) replaced by None, containers copied."""
+    if isinstance(data, dict):
+        return {k: finite_json(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [finite_json(v) for v in data]
+    if isinstance(data, np.ndarray):
+        return finite_json(data.tolist())
+    if isinstance(data, (float, np.floating)):
+        return float(data) if np.isfinite(data) else None
+    return data
 
 
 def _json_default(obj):

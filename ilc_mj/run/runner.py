@@ -20,10 +20,12 @@ lean loop for a feedback law), bitwise the same; ``"auto"`` (the default) takes 
 path where it applies (an :class:`~ilc_mj.control.policies.base.ILCPolicy` on a tracking
 environment) and the dm_control path otherwise. ``run.trial_path`` says which ran.
 
-Failure handling: a MuJoCo warning (dm_control's ``PhysicsError``), a non-finite
+Failure handling: a non-finite control (checked before the dead-zone, which maps NaN to
+0 V) or policy signal, a MuJoCo warning (dm_control's ``PhysicsError``), a non-finite
 observation or an output beyond ``divergence_limit`` ends the run with status
-``"diverged"``; Ctrl-C ends it with status ``"interrupted"``. Either way the finished
-trials are kept, and nothing divergent is recorded as numbers.
+``"diverged"`` (``diverged at trial 2, t = 0.1 s (step 50): control [nan] non-finite``);
+Ctrl-C ends it with status ``"interrupted"``. Either way the finished trials are kept, and
+nothing divergent is recorded as numbers.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from ilc_mj.control.registry import make_policy
 from ilc_mj.env import make
 from ilc_mj.env.recorders import make_recorder
 from ilc_mj.errors import IlcError
-from ilc_mj.run.fast import PATHS, NotFast, check_outputs, plan_fast
+from ilc_mj.run.fast import PATHS, NonFinite, NotFast, check_finite, check_outputs, plan_fast
 from ilc_mj.run.results import Run
 
 #: the kinds of trial a policy may ask for (``next_trial_kind()``): an iteration, or an
@@ -88,6 +90,8 @@ def _trial(
                 column.append(value)
         action = policy(time_step)
         rows["u"].append(action)
+        if not np.all(np.isfinite(action)):  # before env.step: the dead-zone maps NaN to 0 V
+            check_finite("control", np.asarray(rows["u"], dtype=float), np.asarray(rows["t"], dtype=float))
         if policy_signals:
             last = policy.last_signals
             for name in policy_signals:
@@ -130,6 +134,7 @@ def run_trials(
     on_trial: Callable[[Run], None] | None = None,
     recorder=None,
     path: str = "auto",
+    rollout=None,
 ) -> Run:
     """Runs ``iterations`` trials and returns the :class:`Run`.
 
@@ -137,7 +142,8 @@ def run_trials(
     called with the run so far after every finished trial (progress, live tables).
     ``recorder`` (``names``, ``sample()``) adds its signals to the policy's. ``path``:
     ``"auto"``, ``"fast"`` (an IlcError when the fast path does not apply, saying why) or
-    ``"dm_control"`` (the module docstring).
+    ``"dm_control"`` (the module docstring). ``rollout``: what plays the fast path's
+    rollout trials (:func:`ilc_mj.run.fast.plan_fast`; a batch of runs gives its own).
     """
     if horizon is None:
         horizon = getattr(policy, "horizon", None)
@@ -156,7 +162,7 @@ def run_trials(
         try:
             if keys != ("reference", "output", "error"):
                 raise NotFast(f"observation keys {keys} are not the tracking task's")
-            fast = plan_fast(env, policy, horizon, recorder, divergence_limit)
+            fast = plan_fast(env, policy, horizon, recorder, divergence_limit, rollout)
         except NotFast as why:
             if path == "fast":
                 raise IlcError(f"{task or 'run'}: the fast path does not apply: {why}") from None
@@ -223,8 +229,11 @@ def run_trials(
             else:
                 rows, signals, loop = fast.trial()
                 loops.append(loop)
+            for name, values in signals.items():  # nothing non-finite is kept
+                check_finite(f"signal {name}", values, rows["t"])
         except (control.PhysicsError, FloatingPointError) as err:
-            status, message = "diverged", f"{label} diverged: {err}"
+            status = "diverged"
+            message = f"diverged at {label}{', ' if isinstance(err, NonFinite) else ': '}{err}"
             break
         except KeyboardInterrupt:
             status, message = "interrupted", f"interrupted during {label}"
@@ -251,13 +260,19 @@ def run_controller(
     on_trial: Callable[[Run], None] | None = None,
     env=None,
     path: str = "auto",
+    plant_change: Callable | None = None,
+    rollout=None,
 ) -> Run:
     """Runs the task's configured controller ``controller`` (a ``[controllers.*]`` name),
     recording the sensors the task's plant declares (:func:`ilc_mj.env.recorders.make_recorder`);
-    ``path`` as in :func:`run_trials`."""
+    ``path`` and ``rollout`` as in :func:`run_trials`. ``plant_change(env)``, called after
+    the policy is made, changes the plant in a way the controller does not know (a sweep's
+    model-uncertainty sample, :mod:`ilc_mj.bench.sweep`)."""
     ctrl = spec.controllers[controller]
     env = env if env is not None else make(spec)
     policy = make_policy(ctrl, env)
+    if plant_change is not None:
+        plant_change(env)
     run = run_trials(
         env,
         policy,
@@ -273,6 +288,7 @@ def run_controller(
         on_trial=on_trial,
         recorder=make_recorder(spec, env.physics),
         path=path,
+        rollout=rollout,
     )
     run.gains = dataclasses.asdict(ctrl.gains)
     return run
