@@ -1,27 +1,39 @@
-"""Command line: ``ilc-mj list | show | run | bench | compare | score | report``.
+"""Command line: ``ilc-mj list | show | run | bench | compare | score | sweep | report``.
 
-``main(argv) -> int`` never lets a user error escape as a traceback: an
-:class:`~ilc_mj.errors.IlcError` (bad task file, unknown name, bad override) prints one
-line on stderr and returns 2.
+``main(argv) -> int`` never lets a failure escape as a traceback (unless ``--debug``): it
+prints one line on stderr naming what was wrong and where, and returns the exit code of
+:data:`EXIT_CODES` — 2 for bad input (an :class:`~ilc_mj.errors.IlcError`: bad task file,
+unknown name, bad override, an output that cannot be written), 1 for a run that failed or
+diverged or results that could not be written, 130/143 when stopped by SIGINT/SIGTERM.
+Outputs are checked before anything runs, and ``ilc-mj run`` saves the run after every
+trial, so an interrupt or a failed write keeps every finished trial on disk.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import difflib
+import logging
 import shutil
 import signal
 import sys
 import textwrap
+import threading
 import time
-from collections.abc import Sequence
+import traceback
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from dm_control.rl.control import PhysicsError
 from tqdm import tqdm
 
+from ilc_mj.bench import matrix as mx
 from ilc_mj.bench import report
+from ilc_mj.bench import sweep as sweeps
 from ilc_mj.bench.execute import Outcome, execute
 from ilc_mj.bench.layout import (
     FIGURES,
@@ -44,10 +56,19 @@ from ilc_mj.bench.score import (
     scored_failures,
     totals_table,
 )
-from ilc_mj.config import controller_overrides, describe_task, load_task, parse_set, task_names
+from ilc_mj.config import (
+    NO_CONDITIONS,
+    controller_overrides,
+    describe_task,
+    load_task,
+    parse_set,
+    task_names,
+)
 from ilc_mj.env import make
-from ilc_mj.errors import ConfigError, IlcError
+from ilc_mj.errors import ConfigError, DivergenceError, IlcError
+from ilc_mj.run import metrics
 from ilc_mj.run.fast import PATHS
+from ilc_mj.run.results import DamagedRun, check_directory, check_file
 from ilc_mj.run.runner import run_controller
 
 
@@ -124,6 +145,8 @@ def format_iteration_table(run, width: int | None = None) -> str:
     extra = getattr(run, "extra_experiments", 0)
     if extra:  # probe trials of a law that measures what a model would give (model_free)
         lines.append(f"{run.iterations} iterations + {extra} extra experiments (probe trials)")
+    if run.status == "diverging":  # the learning makes the error grow (ilc_mj.run.metrics)
+        lines.append(run.message)
     lines.append("* converged and stays so; < within tolerance")
     return "\n".join(lines)
 
@@ -184,9 +207,14 @@ def _open_loop_run(spec, quiet: bool) -> int:
         action = np.array([float(s.evaluate(t)) for s in signals])
         ys.append(time_step.observation["output"].copy())
         us.append(action)
-        time_step = env.step(action)
+        try:
+            time_step = env.step(action)
+        except PhysicsError as err:  # MuJoCo's warning of a runaway state
+            raise DivergenceError(f"{spec.name}: open-loop trial diverged at t = {t:.3f} s: {err}") from None
         if not np.all(np.isfinite(time_step.observation["output"])):
-            raise IlcError(f"{spec.name}: simulation diverged at t = {t:.3f} s")
+            raise DivergenceError(
+                f"{spec.name}: open-loop trial diverged at t = {t:.3f} s (non-finite output)"
+            )
     y = np.asarray(ys)
     final = time_step.observation
     print(
@@ -233,10 +261,30 @@ def _cmd_run(args) -> int:
             + ")",
         )
     iterations = args.iterations or spec.controllers[args.controller].iterations
+    # outputs checked before anything runs: a run is never lost at save
+    out = check_directory(Path(args.out) if args.out else Path("results") / "runs", "--out")
+    if args.rrd:
+        check_file(Path(args.rrd), "--rrd")
+    signals: _Signals = args.signals
+    saved: dict[str, Any] = {"trials": 0, "path": None}
+
+    def save(r) -> None:
+        with signals.deferred():  # the .npz and .json of one save pair up
+            saved["path"] = r.save(out)
+            saved["trials"] = r.iterations
+
     bar = progress_bar(iterations, f"{spec.name} {args.controller}", args.quiet)
     live = _live_recording(args, spec)  # None unless --rrd / --spawn / --connect
 
+    gains = dataclasses.asdict(spec.controllers[args.controller].gains)
+
     def on_trial(r) -> None:
+        # every finished trial on disk at once; saved as it stands: if stopped here, it is this
+        now = dataclasses.replace(r, gains=gains)
+        if r.iterations < r.requested_iterations and r.status == "complete":
+            stopped = f"stopped after trial {r.iterations}"
+            now = dataclasses.replace(now, status="interrupted", message=stopped)
+        save(now)
         bar.set_postfix_str(f"max|e| {_last_max(r)}", refresh=False)
         bar.update()
         if live is not None:
@@ -251,23 +299,39 @@ def _cmd_run(args) -> int:
             on_trial=on_trial,
             env=None if live is None else live.env,
             path=args.path,
+            stop_diverging=args.stop_diverging,
         )
+        save(run)
+    except KeyboardInterrupt:  # outside a trial (a learning update, a save): what is saved stays
+        bar.close()
+        kept = (
+            f"{saved['trials']} finished trials kept in {saved['path']}"
+            if saved["path"]
+            else "no trial finished"
+        )
+        print(f"ilc-mj: interrupted by {signals.name}: {kept}", file=sys.stderr)
+        return signals.code
     finally:
         bar.close()
         if live is not None:
             rrd = live.close(run, keep=run is not None)
             if rrd is not None and not args.quiet:
                 print(f"recording {rrd}")
+    path = saved["path"]
     if not args.quiet:
         print(f"{spec.name} · {args.controller} ({run.law}) · {run.iterations} iterations")
     print(format_iteration_table(run))
-    if run.status != "complete":
+    if run.status not in ("complete", "diverging"):  # the table says why it is diverging
         print(f"status: {run.status}: {run.message}")
-    out = Path(args.out) if args.out else Path("results") / "runs"
-    path = run.save(out)
     if not args.quiet:
         print(f"saved {path} and {path.with_suffix('.npz').name}")
-    return 0 if run.status == "complete" else (130 if run.status == "interrupted" else 1)
+    if run.status == "interrupted":
+        print(
+            f"ilc-mj: interrupted by {signals.name}: {run.iterations} finished trials kept in {path}",
+            file=sys.stderr,
+        )
+        return signals.code
+    return EXIT_OK if run.status == "complete" else EXIT_FAILED
 
 
 def _live_recording(args, spec):
@@ -303,6 +367,12 @@ def progress_bar(total: int, label: str, quiet: bool) -> tqdm:
     )
 
 
+def _job_label(entry: dict[str, Any]) -> str:
+    """``task · controller``, with ``[condition]`` for a job under a condition set."""
+    cond = f" [{entry['condition']}]" if entry.get("condition") else ""
+    return f"{entry['task']}{cond} · {entry['controller']}"
+
+
 class _Reporter:
     """Progress: a bar over every trial of every job on a terminal (its note names the last
     finished job), one line per finished job otherwise; nothing when quiet."""
@@ -331,7 +401,7 @@ class _Reporter:
     def done(self, entry: dict[str, Any], done: int, total: int) -> None:
         conv = entry.get("converged_at")
         note = (
-            f"{entry['task']} · {entry['controller']}: {entry['status']}"
+            f"{_job_label(entry)}: {entry['status']}"
             + (f", converged at {conv}" if conv else "")
             + f" ({entry.get('wall_time_s') or 0:.1f} s)"
         )
@@ -357,6 +427,16 @@ def _finish(
         )
 
 
+def _report_phase_interrupted(signals: _Signals, directory: Path) -> int:
+    """Says that the runs are saved but the report is not (stopped while writing it)."""
+    print(
+        f"ilc-mj: interrupted by {signals.name} while writing the report: every run is saved "
+        f"in {directory}; write the report with `ilc-mj report {directory}`",
+        file=sys.stderr,
+    )
+    return signals.code
+
+
 def _report_interrupt(outcome: Outcome) -> None:
     jobs = outcome.summary["jobs"]
     n = sum(j["status"] in FINISHED for j in jobs)
@@ -379,6 +459,8 @@ def _cmd_bench(args) -> int:
         summary = read_summary(directory)
         jobs = [Job.from_dict(e) for e in summary["jobs"]]
         options = summary.get("options", {})
+        kind = summary.get("kind", "bench")  # a compare resumed stays a compare
+        check_directory(directory, "--resume")
     else:
         if args.quick and (args.tasks or args.controllers):
             raise IlcError("--quick picks its own tasks; drop --tasks/--controllers")
@@ -393,28 +475,43 @@ def _cmd_bench(args) -> int:
                 ]
         else:
             jobs = plan(_split(args.tasks), _split(args.controllers), args.iterations, sets)
+        # the report's "Robustness" section: the plants' default condition sets
+        # (tasks/<plant>/conditions.toml), by default with the whole catalogue only
+        robustness = args.robustness
+        if robustness is None:
+            robustness = not (args.quick or args.tasks or args.controllers)
+        if robustness:
+            jobs += mx.robustness_jobs(_split(args.tasks), _split(args.controllers), args.iterations, sets)
+        if args.stop_diverging:
+            jobs = [dataclasses.replace(j, stop_diverging=True) for j in jobs]
         directory = Path(args.out) if args.out else new_run_id(Path("results"))
         if (directory / SUMMARY).is_file():
             raise IlcError(
                 f"{directory} already holds results; finish them with "
                 f"--resume {directory} or choose another --out"
             )
+        kind = "bench"
         options = {
             "quick": bool(args.quick),
             "tasks": _split(args.tasks),
             "controllers": _split(args.controllers),
             "iterations": args.iterations,
             "set": list(args.set or []),
+            "stop_diverging": bool(args.stop_diverging),
+            "robustness": bool(robustness),
         }
     if not jobs:
         raise IlcError("no jobs: no task in the catalogue configures a controller")
-    reporter = _Reporter("bench", args.quiet)
+    if not args.resume:
+        check_directory(directory, "--out")
+    reporter = _Reporter(kind, args.quiet)
     outcome = execute(
         jobs,
         directory,
         workers=args.jobs,
-        kind="bench",
+        kind=kind,
         options=options,
+        figures=kind != "compare",  # compare draws one comparison figure, in its report
         resume=bool(args.resume),
         path=args.path,
         on_start=reporter.start,
@@ -424,7 +521,10 @@ def _cmd_bench(args) -> int:
     if outcome.interrupted_by is not None:
         _report_interrupt(outcome)
         return outcome.exit_code
-    _finish(directory, outcome, args.quiet)
+    try:
+        _finish(directory, outcome, args.quiet)
+    except KeyboardInterrupt:
+        return _report_phase_interrupted(args.signals, directory)
     if args.quiet:
         print(directory)
     else:
@@ -441,26 +541,71 @@ def _print_status(outcome: Outcome) -> None:
     )
     for j in outcome.summary["jobs"]:
         if j["status"] not in ("complete",):
-            print(f"  {j['task']} · {j['controller']}: {j['status']}: {j.get('message', '')}")
+            print(f"  {_job_label(j)}: {j['status']}: {j.get('message', '')}")
+
+
+def format_matrix(matrix: dict[str, Any], width: int | None = None) -> str:
+    """Returns the comparison matrix as text: one table per metric, rows task [condition],
+    columns controllers, widths from the content (:func:`render_table`, nothing cut); when a
+    table is wider than ``width`` (default: the terminal's), its controller columns are
+    split over several tables, each with the row labels."""
+    width = _terminal_width(width)
+    out: list[str] = []
+    for metric in mx.METRICS:
+        header, rows = mx.table(matrix, metric.key)
+
+        def part(cols: Sequence[int], header=header, rows=rows) -> list[str]:
+            chosen = [0, *cols]
+            heads = [(header[c],) for c in chosen]
+            return render_table(heads, [[r[c] for c in chosen] for r in rows], [False] + [True] * len(cols))
+
+        out += ["", f"{metric.title}:"]
+        cols = list(range(1, len(header)))
+        while cols:
+            take = 1
+            while take < len(cols) and max(map(len, part(cols[: take + 1]))) <= width:
+                take += 1
+            out += part(cols[:take])
+            cols = cols[take:]
+    return "\n".join(out[1:])
 
 
 def _cmd_compare(args) -> int:
-    """``ilc-mj compare TASK --controllers a,b``: one table, one figure, one recording."""
+    """``ilc-mj compare TASK --controllers a,b``: one table, one figure, one recording; with
+    ``--tasks PATTERN`` and ``--conditions c1,c2`` every task × condition × controller, in
+    parallel, and the matrix of them (:mod:`ilc_mj.bench.matrix`)."""
+    t0 = time.perf_counter()
     sets = parse_set(args.set or [])
-    jobs = plan([args.task], _split(args.controllers), args.iterations, sets, require_all=True)
+    if args.task and args.tasks:
+        raise IlcError("give a TASK or --tasks PATTERN, not both")
+    if not args.task and not args.tasks:
+        raise IlcError("give a TASK or --tasks PATTERN (names or shell patterns: 'srv02_rigid/*')")
+    conditions = _split(args.conditions) or [NO_CONDITIONS]
+    tasks = mx.select_tasks([args.task] if args.task else _split(args.tasks))
+    one_row = len(tasks) == 1 and conditions == [NO_CONDITIONS]
+    if one_row:  # one task as it is: every named controller must be the task's
+        jobs = plan(tasks, _split(args.controllers), args.iterations, sets, require_all=True)
+    else:
+        jobs = mx.condition_jobs(tasks, _split(args.controllers), conditions, args.iterations, sets)
     if not jobs:
-        raise IlcError(f"{args.task}: the task configures no controller")
+        raise IlcError(f"{', '.join(tasks)}: no controller configured")
     if args.out:
         directory = Path(args.out)
         if (directory / SUMMARY).is_file():
             raise IlcError(f"{directory} already holds results; choose another --out")
     else:
         directory = new_run_id(Path("results"))
-        directory = directory.with_name(f"compare-{args.task.replace('/', '_')}-{directory.name}")
+        label = tasks[0].replace("/", "_") if one_row else "matrix"
+        directory = directory.with_name(f"compare-{label}-{directory.name}")
+    check_directory(directory, "--out")
+    if args.rrd:
+        check_file(Path(args.rrd), "--rrd")
     reporter = _Reporter("compare", args.quiet)
     options = {
         "task": args.task,
-        "controllers": [j.controller for j in jobs],
+        "tasks": _split(args.tasks),
+        "controllers": list(dict.fromkeys(j.controller for j in jobs)),
+        "conditions": conditions,
         "iterations": args.iterations,
         "set": list(args.set or []),
     }
@@ -485,18 +630,30 @@ def _cmd_compare(args) -> int:
         sink = {"spawn": True}
     elif args.connect is not None:
         sink = {"connect": args.connect}
-    rrd = write_recording(directory, outcome.summary, **sink)
-    path = report.build(directory)
+    try:
+        rrd = write_recording(directory, outcome.summary, **sink)
+        path = report.build(directory)  # also matrix.md, matrix.json and the heat maps
+    except KeyboardInterrupt:
+        return _report_phase_interrupted(args.signals, directory)
     entries = outcome.summary["jobs"]
     loaded = {e["stem"]: run for e, run, _ in finished_runs(directory, outcome.summary)}
-    header, rows = report.table_rows([(e, loaded.get(e["stem"])) for e in entries])
+    group = [(e, loaded.get(e["stem"])) for e in entries]
     if args.quiet:
         print(directory)
     else:
-        print("\n".join(report.md_table(header, rows)))
+        if one_row:
+            header, rows = report.table_rows(group)
+            print("\n".join(report.md_table(header, rows)))
+        else:
+            print(format_matrix(mx.build(group)))
+        figures = f"figure {directory / FIGURES / 'comparison.png'}" if one_row else ""
+        heat = f"heat maps {directory / mx.HEATMAPS}/*.png"
         print(
-            f"report {path}\nfigure {directory / FIGURES / 'comparison.png'}"
+            f"\nreport {path}\nmatrix {directory / mx.MATRIX_MD} and {mx.MATRIX_JSON}\n"
+            + (f"{figures}\n" if figures else "")
+            + heat
             + (f"\nrecording {rrd}" if rrd else "")
+            + f"\n{len(jobs)} jobs in {time.perf_counter() - t0:.1f} s"
         )
     return outcome.exit_code
 
@@ -514,6 +671,7 @@ def _cmd_score(args) -> int:
     clash = [directory / c / SUMMARY for c in scoring.jobs if (directory / c / SUMMARY).is_file()]
     if clash or (directory / SCORECARD_JSON).is_file():
         raise IlcError(f"{directory} already holds results; choose another --out")
+    check_directory(directory, "--out")
     reporter = _Reporter("score", args.quiet)
     outcomes, card = run_score(
         scoring,
@@ -536,16 +694,95 @@ def _cmd_score(args) -> int:
     return 1 if scored_failures(card) else 0
 
 
+def _cmd_sweep(args) -> int:
+    """``ilc-mj sweep TASK -c C``: a gain grid or a model-uncertainty Monte Carlo of one
+    controller (:mod:`ilc_mj.bench.sweep`), into a results directory with its report."""
+    if args.resume:
+        given = [
+            f
+            for f in ("task", "controller", "grid", "perturb", "iterations", "set", "out")
+            if getattr(args, f)
+        ]
+        if given:
+            raise IlcError(f"--resume takes the sweep from the results directory; drop {given[0]}")
+        directory = Path(args.resume)
+        summary = read_summary(directory)
+        if summary.get("kind") != "sweep":
+            raise IlcError(f"{directory}: not the results of `ilc-mj sweep` (kind {summary.get('kind')!r})")
+        sweep = sweeps.Sweep.from_dict(summary["sweep"])
+    else:
+        if not args.task or not args.controller:
+            raise IlcError("sweep: give the task and the controller (ilc-mj sweep TASK -c NAME)")
+        sweep = sweeps.Sweep(
+            task=args.task,
+            controller=args.controller,
+            iterations=args.iterations,
+            sets=parse_set(args.set or []),
+            grid=tuple((n, tuple(v)) for n, v in sweeps.parse_grid(args.grid or [])),
+            perturb=tuple(sweeps.parse_perturb(args.perturb or [])),
+            samples=args.samples if args.perturb else 0,
+            seed=args.seed,
+        )
+        directory = Path(args.out) if args.out else new_run_id(Path("results"))
+        if (directory / SUMMARY).is_file():
+            raise IlcError(f"{directory} already holds results; --resume {directory} or choose another --out")
+    bar = None
+
+    def start(pending: int, workers: int) -> None:
+        nonlocal bar
+        if not args.quiet:
+            bar = tqdm(total=pending, unit="run", desc=f"sweep ({args.backend}, {workers} workers)")
+
+    def done(entry, n, pending) -> None:
+        if bar is not None:
+            bar.update(1)
+
+    try:
+        outcome = sweeps.execute_sweep(
+            sweep,
+            directory,
+            backend=args.backend,
+            workers=args.workers,
+            batch=args.batch,
+            resume=bool(args.resume),
+            address=args.address,
+            on_start=start,
+            on_done=done,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    path = report.build(directory)
+    if args.quiet:
+        print(directory)
+    else:
+        jobs = outcome.summary["jobs"]
+        converged = sum(e.get("converged_at") is not None for e in jobs)
+        print(f"{converged} of {len(jobs)} runs converged; report {path}")
+        if outcome.interrupted:
+            print(f"stopped: ilc-mj sweep --resume {directory} finishes it", file=sys.stderr)
+    return outcome.exit_code
+
+
 def _cmd_report(args) -> int:
     """``ilc-mj report RESULTS_DIR``: rebuild report.md and every figure from saved files."""
     directory = Path(args.results)
     summary = read_summary(directory)
+    check_directory(directory, "RESULTS_DIR")
     rrd = None
-    if args.recording or not (directory / RECORDING).is_file():
+    # a sweep's runs (often hundreds) get no recording unless asked for
+    if args.recording or (summary.get("kind") != "sweep" and not (directory / RECORDING).is_file()):
         rrd = write_recording(directory, summary)
     path = report.build(directory, run_figures=True)
     print(path if args.quiet else f"report {path}" + (f"\nrecording {rrd}" if rrd else ""))
-    return 0
+    damaged: list[DamagedRun] = []
+    finished_runs(directory, summary, damaged)
+    for err in damaged:  # left out of the report; --resume redoes them
+        print(
+            f"ilc-mj: error: {err}; left out of the report (`ilc-mj bench --resume {directory}` redoes it)",
+            file=sys.stderr,
+        )
+    return EXIT_FAILED if damaged else EXIT_OK
 
 
 def _add_sink(parser: argparse.ArgumentParser, what: str) -> None:
@@ -561,6 +798,23 @@ def _add_sink(parser: argparse.ArgumentParser, what: str) -> None:
     )
 
 
+def _condition_item(text: str) -> str:
+    """Returns a ``--condition KEY=VALUE`` item as the ``--set`` item it is."""
+    return f"conditions.{text}"
+
+
+def _add_condition(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--condition",
+        action="append",
+        dest="set",
+        type=_condition_item,
+        metavar="KEY=VALUE",
+        help="a trial-varying condition, the same as --set conditions.KEY=VALUE "
+        "(noise.servo_angle=0.002; docs/conventions.md, Trial-varying conditions)",
+    )
+
+
 def _add_path(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--path",
@@ -571,13 +825,37 @@ def _add_path(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_stop_diverging(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--stop-diverging",
+        action="store_true",
+        help="stop a learning run at the first trial after which its max |e| is diverging (status "
+        f"diverging: above {metrics.GROWTH_FACTOR:g} × trial 1's in the last {metrics.GROWTH_TRIALS} "
+        f"trials, or rising for {metrics.RISING_TRIALS} with the input saturated)",
+    )
+
+
 def _last_max(run) -> str:
     scale = run.display_scale()
     return " ".join(f"{v:.3g}" for v in run.max_error[-1] * scale)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, its usage errors in one line (``ilc-mj run: error: ...``), exit 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="ilc-mj", description=__doc__.splitlines()[0])
+    parser = _Parser(
+        prog="ilc-mj",
+        description=__doc__.splitlines()[0],
+        epilog=_exit_codes_text(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    debug_help = "on a failure, show the Python traceback too"
+    parser.add_argument("--debug", action="store_true", help=debug_help)
     sub = parser.add_subparsers(dest="command", required=True)
 
     p_list = sub.add_parser("list", help="list the task catalogue")
@@ -588,6 +866,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_show.add_argument(
         "--set", action="append", metavar="KEY=VALUE", help="override a task key (controllers.ilc.l_xy=2.0)"
     )
+    _add_condition(p_show)
     p_show.set_defaults(func=_cmd_show)
 
     p_run = sub.add_parser("run", help="run one task: open loop, or K trials of a controller")
@@ -610,6 +889,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     _add_sink(p_run, "a rerun recording of the run, trial by trial")
     _add_path(p_run)
+    _add_stop_diverging(p_run)
+    _add_condition(p_run)
     p_run.set_defaults(func=_cmd_run)
 
     p_bench = sub.add_parser(
@@ -618,6 +899,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_bench.add_argument(
         "--quick", action="store_true", help="a first look: 3 iterations of a few tasks (< 30 s)"
+    )
+    p_bench.add_argument(
+        "--robustness",
+        action=argparse.BooleanOptionalAction,
+        help="also run the plants' default condition sets (report section Robustness; "
+        "default: with the whole catalogue, not with --tasks/--controllers/--quick)",
     )
     p_bench.add_argument("--out", metavar="DIR", help="results directory (default results/<YYYYmmdd-HHMMSS>)")
     p_bench.add_argument("--resume", metavar="DIR", help="finish the jobs of an interrupted bench in DIR")
@@ -641,10 +928,27 @@ def build_parser() -> argparse.ArgumentParser:
         "--quiet", "-q", action="store_true", help="no progress; print only the results directory"
     )
     _add_path(p_bench)
+    _add_stop_diverging(p_bench)
+    _add_condition(p_bench)
     p_bench.set_defaults(func=_cmd_bench)
 
-    p_cmp = sub.add_parser("compare", help="controllers of one task: one table, one figure, one recording")
-    p_cmp.add_argument("task", help="catalogue name (srv02_rigid/sine)")
+    p_cmp = sub.add_parser(
+        "compare",
+        help="controllers of one task (one table, figure, recording), or a matrix of tasks × conditions",
+    )
+    p_cmp.add_argument("task", nargs="?", help="catalogue name (srv02_rigid/sine)")
+    p_cmp.add_argument(
+        "--tasks",
+        action="append",
+        metavar="A,B",
+        help="tasks instead of TASK (names or patterns: 'srv02_rigid/*')",
+    )
+    p_cmp.add_argument(
+        "--conditions",
+        action="append",
+        metavar="C1,C2",
+        help="condition sets of tasks/<plant>/conditions.toml (default none: the tasks as they are)",
+    )
     p_cmp.add_argument(
         "--controllers",
         "-c",
@@ -665,6 +969,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_cmp.add_argument("--jobs", "-j", type=int, metavar="N", help="worker processes")
     p_cmp.add_argument("--quiet", "-q", action="store_true", help="no progress")
     _add_sink(p_cmp, "the recording")
+    _add_condition(p_cmp)
     p_cmp.set_defaults(func=_cmd_compare)
 
     p_score = sub.add_parser(
@@ -694,31 +999,175 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_score.add_argument("--jobs", "-j", type=int, metavar="N", help="worker processes")
     p_score.add_argument("--quiet", "-q", action="store_true", help="no progress; print only the directory")
+    _add_condition(p_score)
     p_score.set_defaults(func=_cmd_score)
+
+    p_sweep = sub.add_parser(
+        "sweep", help="one controller over a gain grid or a model-uncertainty Monte Carlo: map, histograms"
+    )
+    p_sweep.add_argument("task", nargs="?", help="catalogue name (srv02_rigid/sine)")
+    p_sweep.add_argument("--controller", "-c", help="a controller configured in the task file")
+    p_sweep.add_argument(
+        "--grid",
+        action="append",
+        metavar="GAIN=START:STOP:N",
+        help="a gain of the controller over N values, ends included (gamma=0.2:1.2:6), or a list (r=-0.1,0)",
+    )
+    p_sweep.add_argument(
+        "--perturb",
+        action="append",
+        metavar="NAME=P%%",
+        help="scale a plant parameter by U(1 ± P) per sample (mass=10%%; names per plant: mass, "
+        "inertia, gain, damping)",
+    )
+    p_sweep.add_argument("--samples", type=int, default=64, help="Monte Carlo samples (default 64)")
+    p_sweep.add_argument("--seed", type=int, default=0, help="the samples' random seed (default 0)")
+    p_sweep.add_argument("--iterations", "-k", type=int, help="trials per run (default: the controller's)")
+    p_sweep.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a task key or gain")
+    p_sweep.add_argument("--out", metavar="DIR", help="results directory (default results/<YYYYmmdd-HHMMSS>)")
+    p_sweep.add_argument("--resume", metavar="DIR", help="finish the points of an interrupted sweep in DIR")
+    p_sweep.add_argument(
+        "--backend", choices=sweeps.BACKENDS, default="local", help="local processes and batching, or Ray"
+    )
+    p_sweep.add_argument("--address", metavar="ADDR", help="the Ray cluster (default: start a local one)")
+    p_sweep.add_argument(
+        "--workers",
+        "-j",
+        type=int,
+        metavar="N",
+        help="threads or processes of the local backend (default: cores)",
+    )
+    p_sweep.add_argument(
+        "--batch", type=int, default=sweeps.DEFAULT_BATCH, help="runs stepped in lockstep, and per Ray task"
+    )
+    p_sweep.add_argument("--quiet", "-q", action="store_true", help="no progress; print only the directory")
+    p_sweep.set_defaults(func=_cmd_sweep)
 
     p_rep = sub.add_parser("report", help="rebuild report.md and figures from saved results")
     p_rep.add_argument("results", metavar="RESULTS_DIR", help="a bench or compare directory")
     p_rep.add_argument("--recording", action="store_true", help="also rebuild recording.rrd")
     p_rep.add_argument("--quiet", "-q", action="store_true", help="print only the path")
     p_rep.set_defaults(func=_cmd_report)
+    for command in sub.choices.values():  # --debug after the sub-command too
+        command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=debug_help)
     return parser
 
 
+#: the exit codes, the one place they are decided (:func:`main`; README "Exit codes")
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+EXIT_CODES = {
+    EXIT_OK: "done: every run complete",
+    EXIT_FAILED: "a run failed, diverged or did not converge as required, or results could not be "
+    "written or read back (what was finished is kept)",
+    EXIT_USAGE: "bad input: an unknown name, an invalid task file, option or override, an output "
+    "path that cannot be written; nothing was run",
+    128 + signal.SIGINT: "interrupted by Ctrl-C (SIGINT); every finished trial is kept",
+    128 + signal.SIGTERM: "stopped by SIGTERM; every finished trial is kept",
+}
+
+
+def _exit_codes_text() -> str:
+    return "exit codes:\n" + "\n".join(f"  {code:<4} {text}" for code, text in EXIT_CODES.items())
+
+
+class _Signals:
+    """SIGTERM (and SIGINT) as KeyboardInterrupt while a command runs, remembering which
+    signal came (:attr:`signum`); :meth:`deferred` holds one off while a file is saved, so
+    that a run's ``.npz`` and ``.json`` always pair up."""
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._defer = 0
+        self._pending = False
+        self._old: dict[int, Any] = {}
+
+    def _handler(self, signum, frame) -> None:
+        if self.signum is None:
+            self.signum = signum
+        if self._defer:
+            self._pending = True
+            return
+        raise KeyboardInterrupt
+
+    def __enter__(self) -> _Signals:
+        if threading.current_thread() is threading.main_thread():
+            self._old = {s: signal.signal(s, self._handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+    @contextlib.contextmanager
+    def deferred(self) -> Iterator[None]:
+        self._defer += 1
+        try:
+            yield
+        finally:
+            self._defer -= 1
+            if not self._defer and self._pending:
+                self._pending = False
+                raise KeyboardInterrupt
+
+    @property
+    def code(self) -> int:
+        """Returns the exit code of an interrupt: 128 + the signal (130 for Ctrl-C)."""
+        return 128 + (self.signum or signal.SIGINT)
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum or signal.SIGINT).name
+
+
+def _failure(err: BaseException) -> tuple[int, str]:
+    """Returns the exit code and the one-line message of a failure (the only mapping)."""
+    if isinstance(err, DivergenceError | DamagedRun):
+        return EXIT_FAILED, str(err)
+    if isinstance(err, IlcError):
+        return EXIT_USAGE, str(err)
+    if isinstance(err, OSError):  # a write (or read) of results that failed mid-way
+        name = err.filename2 or err.filename or ""  # a rename: its target is what was written
+        return EXIT_FAILED, f"{name}: {err.strerror or err}" if name else f"{err.strerror or err}"
+    if isinstance(err, RecursionError | MemoryError):
+        return EXIT_FAILED, f"{type(err).__name__}: {err}"
+    where = traceback.extract_tb(err.__traceback__)[-1] if err.__traceback__ else None
+    loc = f" at {Path(where.filename).name}:{where.lineno}" if where else ""
+    return EXIT_FAILED, f"internal error{loc}: {type(err).__name__}: {err} (--debug shows the traceback)"
+
+
+def _check_counts(args) -> None:
+    """Rejects counts below 1 (``-k 0``, ``-j 0``) and empty selectors (``--tasks ''``)."""
+    for flag in ("iterations", "jobs"):
+        value = getattr(args, flag, None)
+        if value is not None and value < 1:
+            raise ConfigError(f"--{flag}", str(value), "must be an integer >= 1")
+    for flag in ("tasks", "controllers"):
+        items = getattr(args, flag, None)
+        if items is not None and not _split(items):
+            raise ConfigError(f"--{flag}", repr(",".join(items)), "selects nothing: give names or patterns")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Runs the CLI; returns the exit code (2 for a user error, printed in one line)."""
+    """Runs the CLI; returns the exit code (:data:`EXIT_CODES`). Every failure is one line
+    on stderr, ``ilc-mj: error: ...``, with no traceback unless ``--debug``."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if getattr(args, "iterations", None) is not None and args.iterations < 1:
-        print("ilc-mj: error: --iterations must be >= 1", file=sys.stderr)
-        return 2
-    try:
-        return args.func(args)
-    except IlcError as err:
-        print(f"ilc-mj: error: {err}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("ilc-mj: interrupted", file=sys.stderr)
-        return 130
+    if not args.debug:  # MuJoCo's instability warning: the run's own message says it, in one line
+        logging.getLogger("absl").setLevel(logging.ERROR)
+    with _Signals() as signals:
+        args.signals = signals
+        try:
+            _check_counts(args)
+            return args.func(args)
+        except KeyboardInterrupt:
+            print(f"ilc-mj: interrupted by {signals.name}", file=sys.stderr)
+            return signals.code
+        except Exception as err:
+            if args.debug:
+                raise
+            code, message = _failure(err)
+            print(f"ilc-mj: error: {message}", file=sys.stderr)
+            return code
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 one BLAS thread each) into a results directory (:mod:`ilc_mj.bench.layout`).
 
 Job status: ``complete``, ``diverged`` (finished: the simulation left the valid range),
+``diverging`` (finished, or stopped by ``Job.stop_diverging``: its learning makes the error grow),
 ``failed`` (an exception; ``message`` says which) or ``incomplete`` (not run yet, or
 stopped). ``--resume`` reruns every job that is not finished. Ctrl-C or SIGTERM stops the
 workers, keeps every finished run and writes the summary with the rest marked incomplete.
@@ -79,14 +80,22 @@ def run_job(
     try:
         spec = load_task(job.task, **job.overrides)
         env = rrlog.SceneRecorder(make(spec), trials=rrlog.scene_trials(job.iterations))
-        run = run_controller(spec, job.controller, job.iterations, on_trial=on_trial, env=env, path=path)
+        run = run_controller(
+            spec,
+            job.controller,
+            job.iterations,
+            on_trial=on_trial,
+            env=env,
+            path=path,
+            stop_diverging=job.stop_diverging,
+        )
         runs_dir = directory / RUNS
         if run.iterations:
             env.scene().save(runs_dir / f"{job.stem}.scene.npz")
             if figures:
                 figs.run_figures(run, directory / FIGURES, job.stem)
         run.save(runs_dir, job.stem)
-        status = {"complete": "complete", "diverged": "diverged"}.get(run.status, "incomplete")
+        status = run.status if run.status in FINISHED else "incomplete"
         return _entry(job, status, run.message, time.perf_counter() - start, run)
     except Exception as err:  # noqa: BLE001 - every failure is reported per job
         where = traceback.extract_tb(err.__traceback__)[-1] if err.__traceback__ else None

@@ -8,22 +8,24 @@
       recording.rrd           one rerun recording of every finished run (ilc_mj.bench.rrlog)
       report.md               thesis tables with our numbers beside them (ilc_mj.bench.report)
 
-A job is finished when its ``runs/<stem>.json`` (and ``.npz``) exist with status complete or
-diverged.
+A job is finished when its ``runs/<stem>.json`` (and ``.npz``) exist with status complete,
+diverged or diverging and both read back (a truncated ``.npz`` is a damaged run: not finished).
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime as _dt
 import json
 import sys
+import zipfile
 from pathlib import Path
 from typing import Any
 
 from ilc_mj.bench import rrlog
 from ilc_mj.errors import IlcError
-from ilc_mj.run.results import Run, write_json
+from ilc_mj.run.results import DamagedRun, Run, write_json
 
 FORMAT = 1
 SUMMARY = "summary.json"
@@ -31,7 +33,7 @@ RUNS = "runs"
 FIGURES = "figures"
 RECORDING = "recording.rrd"
 REPORT = "report.md"
-FINISHED = ("complete", "diverged")
+FINISHED = ("complete", "diverged", "diverging")
 
 
 def new_run_id(root: Path) -> Path:
@@ -62,24 +64,41 @@ def read_summary(directory: Path) -> dict[str, Any]:
 
 
 def run_finished(directory: Path, stem: str) -> dict[str, Any] | None:
-    """Returns the saved summary of run ``stem`` if it is finished (complete or diverged)."""
+    """Returns the saved summary of run ``stem`` if it is finished (complete or diverged)
+    and intact: a run whose ``.npz`` or ``.json`` cannot be read back counts as not
+    finished (``--resume`` redoes it)."""
     path = Path(directory) / RUNS / f"{stem}.json"
     if not (path.is_file() and path.with_suffix(".npz").is_file()):
         return None
     try:
         data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
         return None
-    return data if data.get("status") in FINISHED else None
+    if not isinstance(data, dict) or data.get("status") not in FINISHED:
+        return None
+    try:
+        Run.load(path)
+    except DamagedRun:
+        return None
+    return data
 
 
 def clean_temporaries(directory: Path) -> None:
-    """Deletes temporary files left by a worker stopped mid-write (``.<name>.*.tmp``)."""
+    """Deletes what a worker stopped mid-write leaves: temporary files (``.<name>.*.tmp``)
+    and, in ``runs/``, arrays without their run JSON (``<stem>.npz``, ``<stem>.scene.npz``:
+    the JSON is written last, so such a run never finished)."""
+    directory = Path(directory)
     for sub in (directory / RUNS, directory / FIGURES, directory):
         if sub.is_dir():
             for tmp in sub.glob(".*.tmp"):
                 with contextlib.suppress(OSError):
                     tmp.unlink()
+    if (directory / RUNS).is_dir():
+        for npz in (directory / RUNS).glob("*.npz"):
+            stem = npz.name.removesuffix(".npz").removesuffix(".scene")
+            if not (directory / RUNS / f"{stem}.json").exists():
+                with contextlib.suppress(OSError):
+                    npz.unlink()
 
 
 def versions() -> dict[str, str]:
@@ -106,8 +125,12 @@ def write_summary(directory: Path, summary: dict[str, Any], entries: dict[str, d
     write_json(directory / SUMMARY, summary)
 
 
-def finished_runs(directory: Path, summary: dict[str, Any] | None = None):
-    """Returns [(job entry, Run, Scene | None)] for every finished job of a results dir."""
+def finished_runs(
+    directory: Path, summary: dict[str, Any] | None = None, damaged: list[DamagedRun] | None = None
+):
+    """Returns [(job entry, Run, Scene | None)] for every finished job of a results dir.
+    A run that cannot be read back is left out (and appended to ``damaged`` if given);
+    a damaged scene is left out (None)."""
     directory = Path(directory)
     summary = summary or read_summary(directory)
     out = []
@@ -117,11 +140,27 @@ def finished_runs(directory: Path, summary: dict[str, Any] | None = None):
         path = directory / RUNS / f"{entry['stem']}.json"
         if not path.is_file():
             continue
-        run = Run.load(path)
+        try:
+            run = Run.load(path)
+        except DamagedRun as err:
+            if damaged is not None:
+                damaged.append(err)
+            continue
         scene_path = directory / RUNS / f"{entry['stem']}.scene.npz"
-        scene = rrlog.Scene.load(scene_path) if scene_path.is_file() else None
+        scene = None
+        if scene_path.is_file():
+            with contextlib.suppress(OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile):
+                scene = rrlog.Scene.load(scene_path)
         out.append((entry, run, scene))
     return out
+
+
+def labelled(entry: dict[str, Any], run: Run) -> Run:
+    """Returns the run as a recording shows it: under a condition set (the job's
+    ``condition``) its task reads ``<task> [<condition>]``, so that the runs of one task
+    and controller under several conditions get a tab each."""
+    cond = entry.get("condition")
+    return dataclasses.replace(run, task=f"{run.task} [{cond}]") if cond else run
 
 
 def write_recording(
@@ -130,14 +169,8 @@ def write_recording(
     """Logs every finished run of a results directory into one recording:
     ``directory/recording.rrd`` by default, or ``spawn=True`` / ``connect=ADDR``."""
     summary = summary or read_summary(directory)
-    runs = [(run, scene) for _, run, scene in finished_runs(directory, summary)]
+    runs = [(labelled(entry, run), scene) for entry, run, scene in finished_runs(directory, summary)]
     if not runs:
         return None
-    bp = rrlog.blueprint([r for r, _ in runs], scene=any(s is not None for _, s in runs))
     target = None if sink else (path or Path(directory) / RECORDING)
-    with rrlog.Recording(
-        summary.get("run_id", Path(directory).name), path=target, blueprint=bp, **sink
-    ) as rec:
-        for run, scene in runs:
-            rrlog.RunLogger(rec.stream, run, None if scene is None else scene.geometry).log_run(run, scene)
-    return target
+    return rrlog.write_recording(target, runs, summary.get("run_id", Path(directory).name), **sink)

@@ -45,11 +45,19 @@ class Job:
     tolerance: float | None = None
     angular: tuple[bool, ...] = ()
     overrides: dict[str, Any] = field(default_factory=dict)
+    #: the named condition set its overrides hold (``tasks/<plant>/conditions.toml``); ""
+    #: for the task as it is
+    condition: str = ""
+    #: stop the run at the first trial after which its learning is diverging
+    #: (:func:`ilc_mj.run.metrics.diverging`; ``--stop-diverging``)
+    stop_diverging: bool = False
 
     @property
     def stem(self) -> str:
-        """Returns the file stem of the job's run (``srv02_rigid_sine__pd``)."""
-        return run_stem(self.task, self.controller)
+        """Returns the file stem of the job's run (``srv02_rigid_sine__pd``; under a
+        condition set ``srv02_rigid_sine__pd@noise``)."""
+        stem = run_stem(self.task, self.controller)
+        return f"{stem}@{self.condition}" if self.condition else stem
 
     @property
     def cost(self) -> int:

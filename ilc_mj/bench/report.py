@@ -33,6 +33,8 @@ from typing import Any
 import numpy as np
 
 from ilc_mj.bench import figures as figs
+from ilc_mj.bench import matrix as mx
+from ilc_mj.bench import sweep as sw
 from ilc_mj.bench.layout import FIGURES, FINISHED, REPORT, finished_runs, read_summary
 from ilc_mj.plants.srv02_flex import TIP_SIGNAL
 from ilc_mj.run import metrics
@@ -115,6 +117,12 @@ def _expect_cell(entry: dict[str, Any], run: Run | None) -> str:
     within = exp.get("converged_within")
     if run is None:
         return f"— (≤ {within})"
+    # the run's status first: a diverged run's finished trials may all be within tolerance
+    status = run.status if run.status != "complete" else entry.get("status", "complete")
+    if status in ("diverged", "diverging"):
+        return f"**no** (≤ {within}; {status})"
+    if status != "complete":
+        return f"— (≤ {within}; {status})"
     tol = exp.get("tolerance", run.tolerance)
     conv = metrics.converged_at(run.max_error, tol) if run.iterations else None
     ok = conv is not None and conv <= within
@@ -164,7 +172,8 @@ def table_rows(group: Sequence[tuple[dict, Run | None]]) -> tuple[list[str], lis
     rows = []
     for entry, run in group:
         law = entry.get("law", "") + (", baseline" if entry.get("baseline") else "")
-        row = [entry["task"], f"{entry['controller']} ({law})"]
+        cond = f" [{entry['condition']}]" if entry.get("condition") else ""
+        row = [entry["task"] + cond, f"{entry['controller']} ({law})"]
         row += [_thesis_value(entry["thesis"][k]) if k in entry.get("thesis", {}) else "—" for k in keys]
         if run is not None and run.iterations:
             scale = run.display_scale()
@@ -204,28 +213,42 @@ def build(
     directory = Path(directory)
     summary = read_summary(directory)
     fig_dir = directory / FIGURES
-    loaded = {e["stem"]: (run, scene) for e, run, scene in finished_runs(directory, summary)}
-    entries = summary["jobs"]
     kind = summary.get("kind", "bench")
+    # a sweep's section reads its summary only (its runs can be hundreds)
+    runs_on_disk = finished_runs(directory, summary) if kind != "sweep" else []
+    loaded = {e["stem"]: (run, scene) for e, run, scene in runs_on_disk}
+    entries = summary["jobs"]
     lines = _header(summary, directory)
 
-    if kind == "compare":
+    if kind == "sweep":
+        if figures:
+            sw.write_figures(summary, directory)
+        lines += sw.report_lines(summary, directory, figures)
+    elif kind == "compare":
         group = [(e, loaded.get(e["stem"], (None, None))[0]) for e in entries]
         header, rows = table_rows(group)
         lines += ["", "## Comparison", ""] + md_table(header, rows)
         runs = [r for _, r in group if r is not None and r.iterations]
-        if figures and runs:
+        one_row = len({(e["task"], e.get("condition", "")) for e in entries}) == 1
+        if figures and runs and one_row:
             path = fig_dir / "comparison.png"
             figs.plot_comparison(runs, path)
             lines += ["", _image(path, directory, "comparison")]
+        # the matrix (rows task × condition): its own files always, a section when it has rows
+        matrix = mx.build(group, f"compare {summary.get('run_id', directory.name)}")
+        _, _, images = mx.write(directory, matrix, figures)
+        if not one_row:
+            lines += ["", "## Matrix", ""] + mx.explanation(matrix) + mx.markdown(matrix, images, level=3)
     else:
+        robust = mx.robustness_group(entries, {s: r for s, (r, _) in loaded.items()})
         groups: dict[str, list[tuple[dict, Run | None]]] = {}
-        for e in entries:
+        plain = [e for e in entries if not e.get("condition")]  # condition runs: Robustness
+        for e in plain:
             groups.setdefault(e.get("table") or OTHER, []).append((e, loaded.get(e["stem"], (None, None))[0]))
         for name in sorted(groups, key=_table_key):
             group = groups[name]
             if name == VARIANTS:  # its own section: every variant beside the thesis' laws
-                lines += variants_section(group, entries, loaded, directory, fig_dir if figures else None)
+                lines += variants_section(group, plain, loaded, directory, fig_dir if figures else None)
                 continue
             header, rows = table_rows(group)
             lines += ["", f"## {name}", ""] + md_table(header, rows)
@@ -234,6 +257,8 @@ def build(
                 lines += flexible_arm(flex, directory, fig_dir if figures else None)
             if figures:
                 lines += _group_figures(name, group, directory, fig_dir, run_figures)
+        if robust:
+            lines += robustness_section(robust, directory, figures)
     incomplete = [e for e in entries if e["status"] not in FINISHED]
     if incomplete:
         lines += ["", "## Not finished", ""]
@@ -242,7 +267,8 @@ def build(
             + (f" — {e['message']}" if e.get("message") else "")
             for e in incomplete
         ]
-        lines += ["", f"Run `ilc-mj bench --resume {directory}` to finish them."]
+        command = "sweep" if kind == "sweep" else "bench"
+        lines += ["", f"Run `ilc-mj {command} --resume {directory}` to finish them."]
     text = "\n".join(lines).rstrip() + "\n"
     path = directory / REPORT
     atomic_write(path, lambda f: f.write(text.encode()))
@@ -416,6 +442,16 @@ def flexible_arm(runs: Sequence[Run], root: Path, fig_dir: Path | None) -> list[
         lines += ["", "*Tip deflection*: max \\|p\\| per iteration, every variant", ""]
         lines += [_image(path, root, f"{FLEX_TASK} tip deflection")]
     return lines
+
+
+def robustness_section(group: Sequence[tuple[dict, Run | None]], root: Path, figures: bool) -> list[str]:
+    """Returns the "Robustness" section: the bench's runs under the plants' default
+    condition sets (``[robustness]`` of ``tasks/<plant>/conditions.toml``) beside the same
+    controllers on the task as it is, as a matrix (:mod:`ilc_mj.bench.matrix`: rows task ×
+    condition, columns controllers; ``matrix.md``, ``matrix.json``, heat maps)."""
+    matrix = mx.build(group, "Robustness")
+    _, _, images = mx.write(root, matrix, figures)
+    return ["", "## Robustness", ""] + mx.explanation(matrix) + mx.markdown(matrix, images, level=3)
 
 
 # --- the literature's variants -----------------------------------------------------------

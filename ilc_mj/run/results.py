@@ -14,12 +14,14 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ilc_mj.errors import IlcError
 from ilc_mj.run import metrics
 
 FORMAT = 1
@@ -88,8 +90,10 @@ class Run:
     """K trials of one controller on one task, with their time series and status.
 
     ``status`` is ``"complete"``, ``"interrupted"`` (stopped by the user; the finished
-    trials are kept) or ``"diverged"`` (``message`` says where); arrays hold only the
-    finished trials. ``tolerance`` (output units) defines ``converged_at``. ``trial_path``
+    trials are kept), ``"diverged"`` (the simulation or the controls left the finite
+    range; ``message`` says where) or ``"diverging"`` (a learning run whose max |e| grows,
+    :func:`ilc_mj.run.metrics.diverging`; ``message`` says which rule and values); arrays
+    hold only the finished trials. ``tolerance`` (output units) defines ``converged_at``. ``trial_path``
     says how the trials ran (:mod:`ilc_mj.run.fast`): ``dm_control`` (the environment's
     ``step``), ``fast:rollout`` (one ``mujoco.rollout`` per trial), ``fast:lean`` (the lean
     loop) or ``fast:lean+rollout`` (both ran).
@@ -125,6 +129,9 @@ class Run:
     trial_kinds: tuple[str, ...] = ()
     probes: dict[str, np.ndarray] = field(default_factory=dict)
     theory: dict[str, Any] = field(default_factory=dict)
+    #: the trial-varying conditions it ran under (``ilc_mj.env.conditions.describe``); {}:
+    #: identically reset, noise-free trials
+    conditions: dict[str, Any] = field(default_factory=dict)
 
     @property
     def iterations(self) -> int:
@@ -192,6 +199,7 @@ class Run:
             "trial_kinds": list(self.trial_kinds),
             "extra_experiments": self.extra_experiments,
             "theory": self.theory_summary(),
+            "conditions": self.conditions,
             "metrics": {
                 "max_abs_error": self.max_error.tolist(),
                 "rms_error": self.rms_error.tolist(),
@@ -248,8 +256,17 @@ class Run:
 
     @classmethod
     def load(cls, path: Path) -> Run:
-        """Loads a run saved by :meth:`save` from its JSON (or NPZ) path."""
+        """Loads a run saved by :meth:`save` from its JSON (or NPZ) path; a missing,
+        truncated or otherwise unreadable file raises :class:`DamagedRun`."""
         path = Path(path).with_suffix(".json")
+        try:
+            return cls._load(path)
+        except (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as err:
+            what = getattr(err, "strerror", None) or str(err) or type(err).__name__
+            raise DamagedRun(path, what) from None
+
+    @classmethod
+    def _load(cls, path: Path) -> Run:
         summary = json.loads(path.read_text())
         with np.load(path.with_suffix(".npz")) as data:
             arrays = {k: data[k] for k in data.files}
@@ -281,7 +298,42 @@ class Run:
             trial_kinds=tuple(summary.get("trial_kinds", ())),
             probes=probes,
             theory=theory,
+            conditions=summary.get("conditions", {}),
         )
+
+
+class DamagedRun(IlcError):
+    """A saved run that cannot be read back (a truncated ``.npz``, a broken ``.json``)."""
+
+    def __init__(self, path: Path, what: str):
+        self.path = Path(path)
+        super().__init__(f"{self.path.with_suffix('')}.json/.npz: damaged run, cannot be read: {what}")
+
+
+def check_directory(directory: Path, what: str = "--out") -> Path:
+    """Returns ``directory`` once it exists (made if need be) and a file can be written in
+    it; else an IlcError naming it (checked before a run, so that no run is lost at save)."""
+    directory = Path(directory)
+    if directory.exists() and not directory.is_dir():
+        raise IlcError(f"{what} {directory}: is a file, not a directory")
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=directory, prefix=".write-check.", suffix=".tmp")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise IlcError(f"{what} {directory}: cannot write there: {err.strerror or err}") from None
+    return directory
+
+
+def check_file(path: Path, what: str) -> Path:
+    """Returns ``path`` if a file can be written there (its directory is checked as
+    :func:`check_directory` does); else an IlcError naming it."""
+    path = Path(path)
+    if path.is_dir():
+        raise IlcError(f"{what} {path}: is a directory, not a file")
+    check_directory(path.parent, what)
+    return path
 
 
 def run_stem(task: str, controller: str) -> str:

@@ -31,6 +31,8 @@ nothing divergent is recorded as numbers.
 from __future__ import annotations
 
 import dataclasses
+import difflib
+import numbers
 import time
 from collections.abc import Callable
 
@@ -39,8 +41,11 @@ from dm_control.rl import control
 
 from ilc_mj.control.registry import make_policy
 from ilc_mj.env import make
+from ilc_mj.env.conditions import describe as describe_conditions
 from ilc_mj.env.recorders import make_recorder
-from ilc_mj.errors import IlcError
+from ilc_mj.env.tracking import TRUE_ERROR, TRUE_OUTPUT
+from ilc_mj.errors import ConfigError, IlcError
+from ilc_mj.run import metrics
 from ilc_mj.run.fast import PATHS, NonFinite, NotFast, check_finite, check_outputs, plan_fast
 from ilc_mj.run.results import Run
 
@@ -49,6 +54,8 @@ from ilc_mj.run.results import Run
 TRIAL_KINDS = ("learn", "probe")
 #: the most probe trials in a row before the run stops (a policy that never learns)
 MAX_PROBES = 8
+#: the signal of a run under measurement noise: the noise n the law saw on y (K, N, n_outputs)
+MEASUREMENT_NOISE = "measurement_noise"
 
 
 def _as_vector(x) -> np.ndarray:
@@ -67,6 +74,8 @@ def _trial(
     ref_key, out_key, err_key = keys
     time_step = env.reset()
     obs = time_step.observation
+    if (out_key, err_key) == ("output", "error") and TRUE_OUTPUT in obs:
+        out_key, err_key = TRUE_OUTPUT, TRUE_ERROR  # measurement noise: record what the plant did
     has_out, has_ref, has_err = out_key in obs, ref_key in obs, err_key in obs
     rows: dict[str, list] = {"y_d": [], "y": [], "e": [], "u": [], "t": []}
     signals: dict[str, list] = {name: [] for name in policy_signals}
@@ -135,6 +144,7 @@ def run_trials(
     recorder=None,
     path: str = "auto",
     rollout=None,
+    stop_diverging: bool = False,
 ) -> Run:
     """Runs ``iterations`` trials and returns the :class:`Run`.
 
@@ -144,7 +154,14 @@ def run_trials(
     ``"auto"``, ``"fast"`` (an IlcError when the fast path does not apply, saying why) or
     ``"dm_control"`` (the module docstring). ``rollout``: what plays the fast path's
     rollout trials (:func:`ilc_mj.run.fast.plan_fast`; a batch of runs gives its own).
+
+    A learning policy (``learning``, default True, and ``end_trial``) whose max |e| grows
+    (:func:`ilc_mj.run.metrics.diverging`) ends with status ``"diverging"``; with
+    ``stop_diverging`` the run stops at the first trial after which it is.
     """
+    if isinstance(iterations, bool) or not isinstance(iterations, numbers.Integral) or iterations < 1:
+        raise IlcError(f"{task or 'run'}: iterations must be an integer >= 1, got {iterations!r}")
+    iterations = int(iterations)
     if horizon is None:
         horizon = getattr(policy, "horizon", None)
         if horizon is None:
@@ -154,6 +171,14 @@ def run_trials(
     clash = sorted(set(policy_signals) & set(extra))
     if clash:
         raise ValueError(f"run_trials: the policy and the recorder both record {', '.join(clash)}")
+    # trial-varying conditions (ilc_mj.env.conditions): the task draws each trial's from its
+    # number, chosen here before the reset; a probe trial draws its own (after trial i)
+    conditions = getattr(env, "task", None)
+    if not getattr(conditions, "conditioned", False):
+        conditions = None
+    noise_signal = conditions is not None and conditions.spec.conditions.has_noise
+    if noise_signal:
+        extra += (MEASUREMENT_NOISE,)
     signal_names = policy_signals + extra
     if path not in PATHS:
         raise IlcError(f"path {path!r}: expected one of {', '.join(PATHS)}")
@@ -174,6 +199,15 @@ def run_trials(
     status, message = "complete", ""
     start = time.perf_counter()
     t_axis = np.arange(horizon) * env.control_timestep()
+    # is the learning diverging? max |e| (channel,) and input saturation, per iteration
+    learns = bool(getattr(policy, "learning", True)) and callable(getattr(policy, "end_trial", None))
+    lower, upper = env.action_spec().minimum, env.action_spec().maximum
+    trend: tuple[list, list] = ([], [])
+
+    def why_diverging() -> metrics.Diverging | None:
+        if not (learns and trend[0]):
+            return None
+        return metrics.diverging(np.array(trend[0]), tolerance, np.array(trend[1]))
 
     def build() -> Run:
         def stack(key, width):
@@ -209,6 +243,7 @@ def run_trials(
             trial_kinds=tuple(kinds),
             probes={k: np.stack([r[k] for r in probe_rows]) for k in ("y", "e", "u")} if probe_rows else {},
             theory=dict(getattr(policy, "theory", dict)()),
+            conditions=describe_conditions(conditions.spec.conditions) if conditions is not None else {},
         )
 
     # A policy may ask for probe trials between iterations (next_trial_kind() == "probe"):
@@ -223,12 +258,16 @@ def run_trials(
         if probes_in_a_row > MAX_PROBES:
             raise IlcError(f"{type(policy).__name__}: more than {MAX_PROBES} probe trials in a row")
         label = f"trial {i + 1}" if kind == "learn" else f"probe trial after trial {i}"
+        if conditions is not None:
+            conditions.set_trial(i + 1 if kind == "learn" else i, probes_in_a_row)
         try:
             if fast is None:
                 rows, signals = _trial(env, policy, horizon, keys, divergence_limit, policy_signals, recorder)
             else:
                 rows, signals, loop = fast.trial()
                 loops.append(loop)
+            if noise_signal:  # the noise the law saw on y (the recorded y and e are without it)
+                signals[MEASUREMENT_NOISE] = conditions.trial_noise()[0][:horizon]
             for name, values in signals.items():  # nothing non-finite is kept
                 check_finite(f"signal {name}", values, rows["t"])
         except (control.PhysicsError, FloatingPointError) as err:
@@ -238,6 +277,9 @@ def run_trials(
         except KeyboardInterrupt:
             status, message = "interrupted", f"interrupted during {label}"
             break
+        finally:
+            if conditions is not None:  # the nominal plant between trials, bitwise
+                conditions.restore_nominal()
         kinds.append(kind)
         if kind == "probe":
             probe_rows.append(rows)
@@ -245,12 +287,56 @@ def run_trials(
             i += 1
             per_trial.append(rows)
             per_signal.append(signals)
+            if learns and "e" in rows:
+                trend[0].append(np.max(np.abs(rows["e"]), axis=0))
+                trend[1].append(metrics.saturated(rows["u"][None], lower, upper)[0])
         end_trial = getattr(policy, "end_trial", None)
         if end_trial is not None and i < iterations:
             end_trial()
         if on_trial is not None and kind == "learn":
             on_trial(build())
+        if stop_diverging and kind == "learn" and i < iterations and (why := why_diverging()) is not None:
+            status = "diverging"
+            message = f"{diverging_message(why, np.array(trend[0]), outputs, angular)}; stopped after {label}"
+            break
+    if status == "complete" and (why := why_diverging()) is not None:
+        status, message = "diverging", diverging_message(why, np.array(trend[0]), outputs, angular)
     return build()
+
+
+def diverging_message(
+    why: metrics.Diverging, max_error: np.ndarray, outputs: tuple[str, ...], angular: tuple[bool, ...]
+) -> str:
+    """Returns the ``"diverging"`` run's message: which rule, channel and values (max_error
+    (trial, channel) in output units; shown in degrees for angles)."""
+    c = why.channel
+    deg = c < len(angular) and angular[c]
+    scale, unit = (180.0 / np.pi, "°") if deg else (1.0, " m")
+    name = outputs[c] if c < len(outputs) else f"output {c}"
+    a, b = (max_error[why.first - 1, c] * scale, max_error[why.last - 1, c] * scale)
+    if why.rule == "growth":
+        return (
+            f"diverging: max |e| of {name} grew from {a:.3g}{unit} in trial 1 to {b:.3g}{unit} in "
+            f"trial {why.last} (above {metrics.GROWTH_FACTOR:g} × trial 1's in the last "
+            f"{metrics.GROWTH_TRIALS} trials)"
+        )
+    return (
+        f"diverging: max |e| of {name} rose in each of trials {why.first + 1}–{why.last} "
+        f"({a:.3g}{unit} → {b:.3g}{unit}) with the input at its limit"
+    )
+
+
+def configured_controller(spec, controller: str):
+    """Returns the task's ``ControllerSpec`` named ``controller``; an unknown name is a
+    ConfigError naming the task file and the configured controllers."""
+    if controller not in spec.controllers:
+        known = ", ".join(spec.controllers) or "none"
+        close = difflib.get_close_matches(str(controller), list(spec.controllers), n=3)
+        hint = f"; closest: {', '.join(close)}" if close else ""
+        raise ConfigError(
+            spec.source, "controllers", f"no controller {controller!r} (configured: {known}{hint})"
+        )
+    return spec.controllers[controller]
 
 
 def run_controller(
@@ -262,13 +348,15 @@ def run_controller(
     path: str = "auto",
     plant_change: Callable | None = None,
     rollout=None,
+    stop_diverging: bool = False,
 ) -> Run:
     """Runs the task's configured controller ``controller`` (a ``[controllers.*]`` name),
     recording the sensors the task's plant declares (:func:`ilc_mj.env.recorders.make_recorder`);
-    ``path`` and ``rollout`` as in :func:`run_trials`. ``plant_change(env)``, called after
+    ``path``, ``rollout`` and ``stop_diverging`` as in :func:`run_trials`. ``plant_change(env)``, called after
     the policy is made, changes the plant in a way the controller does not know (a sweep's
     model-uncertainty sample, :mod:`ilc_mj.bench.sweep`)."""
-    ctrl = spec.controllers[controller]
+    ctrl = configured_controller(spec, controller)
+    iterations = ctrl.iterations if iterations is None else iterations
     env = env if env is not None else make(spec)
     policy = make_policy(ctrl, env)
     if plant_change is not None:
@@ -276,7 +364,7 @@ def run_controller(
     run = run_trials(
         env,
         policy,
-        iterations or ctrl.iterations,
+        iterations,
         horizon=spec.horizon_steps,
         task=spec.name,
         controller=controller,
@@ -289,6 +377,7 @@ def run_controller(
         recorder=make_recorder(spec, env.physics),
         path=path,
         rollout=rollout,
+        stop_diverging=stop_diverging,
     )
     run.gains = dataclasses.asdict(ctrl.gains)
     return run
