@@ -43,6 +43,8 @@ Top-level keys (see any file in ``tasks/`` for a worked example):
 ``[deadzone]``       the actuator dead-zone of eq. 3.61, docs/conventions.md §3
                      (``enabled = false`` switches it off)
 ``[[disturbances]]`` repetitive disturbances (types in :class:`DisturbanceSpec`)
+``[conditions]``     trial-varying conditions (noise, non-repetitive disturbances,
+                     initial-state error, plant variation; :mod:`ilc_mj.env.conditions`)
 ``shared_controllers`` which controllers of ``defaults.toml`` the task runs (default: all)
 ``[controllers.<name>]`` ``law`` + gains; ``iterations``; ``tolerance``; ``table`` (the
                      thesis table the controller's row belongs to); ``baseline = true``
@@ -74,6 +76,7 @@ import numpy as np
 
 from ilc_mj.control.registry import get_law, law_names
 from ilc_mj.env import references
+from ilc_mj.env.conditions import format_conditions, parse_conditions
 from ilc_mj.env.spec import (
     ControllerSpec,
     DeadZoneSpec,
@@ -125,6 +128,7 @@ _TOP_KEYS = {
     "open_loop",
     "deadzone",
     "disturbances",
+    "conditions",
     "shared_controllers",
     "controllers",
 }
@@ -646,8 +650,8 @@ def parse_task(
                 f"disturbances[{k}].{key_name}",
                 f"unknown {key_name} {spec.target!r} (known: {', '.join(known)})",
             )
-        for name, traj in spec.signals.items():
-            _check_finite(traj, t_k, where, f"disturbances[{k}].{name}")
+        for signal_key, traj in spec.signals.items():
+            _check_finite(traj, t_k, where, f"disturbances[{k}].{signal_key}")
         if enabled:  # a disabled one is still checked: switching it on must not fail later
             disturbances.append(spec)
 
@@ -666,6 +670,7 @@ def parse_task(
         ),
     )
     controllers = _controllers(raw.get("controllers", {}), where, all_angular, tolerance, context, sources)
+    conditions = parse_conditions(raw.get("conditions"), where, plant, model, float(dt))
 
     return TaskSpec(
         name=name,
@@ -686,6 +691,7 @@ def parse_task(
         controllers=MappingProxyType(controllers),
         outputs=outputs,
         angular=angular,
+        conditions=conditions,
         layers=layers,
     )
 
@@ -912,6 +918,7 @@ def describe_task(spec: TaskSpec) -> str:
         f"  plant {spec.plant}; horizon {spec.horizon_steps} × {spec.control_timestep!r} s = "
         f"{spec.duration:g} s; tolerance {tol(spec.tolerance)}",
     ]
+    lines += [f"  conditions: {line}" for line in format_conditions(spec.conditions)]
     for name, ctrl in spec.controllers.items():
         src = ctrl.sources
         expect = (

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ilc_mj.env import references
+from ilc_mj.env.conditions import ConditionsSpec
 from ilc_mj.schema import bounds
 
 
@@ -115,6 +116,9 @@ class TaskSpec:
     controllers: Mapping[str, ControllerSpec]
     outputs: tuple[str, ...]
     angular: tuple[bool, ...]
+    #: trial-varying conditions (``[conditions]``, :mod:`ilc_mj.env.conditions`); None: every
+    #: trial identically reset and noise-free
+    conditions: ConditionsSpec | None = None
     #: the files the task was read from, lowest first (``tasks/<plant>/defaults.toml``, the
     #: task file); provenance only
     layers: tuple[str, ...] = field(default=(), compare=False)

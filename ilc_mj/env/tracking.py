@@ -12,6 +12,15 @@ Unlike dm_control's own suite, whose tasks draw random initial states, every ILC
 starts from the same state: ``initialize_episode`` sets it deterministically (the plant's
 ``initial_state``), and MuJoCo's reset clears the warm-start, so three resets give a
 bitwise-identical full physics state. ``self.random`` is never used.
+
+Trial-varying conditions (a task's ``[conditions]``, :mod:`ilc_mj.env.conditions`) apply
+to an episode only when :meth:`TrackingTask.set_trial` chose its trial number before the
+reset (the runner does, before every trial): that trial's draw is made at the reset —
+plant variation on the model, the initial-state offset, the per-trial disturbance tables
+— and its measurement noise is added to y and ẏ in the observation, where the law reads
+them (y as measured = quantised y + n, e = y_d − (y + n)). With noise the observation
+also carries ``true_output`` and ``true_error``, the noise-free ones a run records. The
+plant's nominal values come back at the next reset or :meth:`TrackingTask.restore_nominal`.
 """
 
 from __future__ import annotations
@@ -26,9 +35,14 @@ from dm_control.mujoco import wrapper
 from dm_control.rl import control
 from dm_control.suite import base
 
+from ilc_mj.env.conditions import TrialDraw, restore_model, trial_draw, vary_model
 from ilc_mj.env.spec import TaskSpec
 from ilc_mj.errors import ConfigError
 from ilc_mj.plants import plant_module
+
+#: observation entries of a task with measurement noise: the plant's noise-free output and
+#: error (what a run records), beside ``output`` and ``error`` as the law sees them
+TRUE_OUTPUT, TRUE_ERROR = "true_output", "true_error"
 
 
 class SampleGrid(NamedTuple):
@@ -75,6 +89,20 @@ class TrackingTask(base.Task):
             )
             for d in self._forces
         ]
+        # trial-varying conditions: random inputs are added to their actuator after the task's
+        # input disturbances; a random force is added to the last force the task puts on
+        # its body (the one xfrc_applied keeps), else it is a force entry of its own
+        conditions = spec.conditions
+        self._random_inputs = tuple(conditions.random_input) if conditions else ()
+        bodies = [d.target for d in self._forces]
+        self._random_forces = tuple(conditions.random_force) if conditions else ()
+        self._force_targets = bodies + [b for b in self._random_forces if b not in bodies]
+        self._input_targets = [a for a, _ in self._inputs] + list(self._random_inputs)
+        self._noisy = conditions is not None and (conditions.has_noise or conditions.has_rate_noise)
+        self._draw: TrialDraw | None = None  # the draw of the episode under way
+        self._next: tuple[int, int] | None = None  # the trial set_trial chose for the next reset
+        self._saved: list = []  # nominal model values the plant variation replaced
+        self._trial_inputs, self._trial_forces = self._tables(None)
         self._ids: tuple[np.ndarray, np.ndarray] | None = None
         counts = spec.sensing.encoder_counts
         self._quantum = None if counts is None else 2.0 * np.pi / counts
@@ -87,8 +115,61 @@ class TrackingTask(base.Task):
         """Returns the task's validated spec."""
         return self._spec
 
+    def set_trial(self, trial: int, probe: int = 0) -> None:
+        """Chooses the trial whose conditions the next reset draws: iteration ``trial``
+        (from 1), or its ``probe``-th extra experiment (``probe`` ≥ 1). A no-op for a task
+        without conditions; an episode no call chose runs the nominal plant."""
+        if self._spec.conditions is not None:
+            self._next = (int(trial), int(probe))
+
+    @property
+    def draw(self) -> TrialDraw | None:
+        """Returns the draw of the episode under way (None: nominal, identically reset)."""
+        return self._draw
+
+    @property
+    def conditioned(self) -> bool:
+        """Returns whether the task has trial-varying conditions."""
+        return self._spec.conditions is not None
+
+    def restore_nominal(self) -> None:
+        """Puts back, bitwise, the model values the current trial's plant variation changed."""
+        restore_model(self._saved)
+        self._saved = []
+
+    def _tables(self, draw: TrialDraw | None) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Returns the input and force tables of a trial, in ``_input_targets`` and
+        ``_force_targets`` order (the task's own, unchanged, without a draw)."""
+        n = self._spec.horizon_steps + 1
+        if draw is None:
+            if not (self._random_inputs or self._random_forces):
+                return self._input_grid, self._force_grid
+            zeros = [np.zeros(n)] * len(self._random_inputs)
+            extra = len(self._force_targets) - len(self._force_grid)
+            return self._input_grid + zeros, self._force_grid + [np.zeros((n, 3))] * extra
+        inputs = list(self._input_grid if draw.inputs is None else draw.inputs)
+        forces = list(self._force_grid if draw.forces is None else draw.forces)
+        inputs += [table for _, table in draw.random_input]
+        forces += [np.zeros((n, 3))] * (len(self._force_targets) - len(forces))
+        for body, table in draw.random_force:
+            j = len(self._force_targets) - 1 - self._force_targets[::-1].index(body)
+            forces[j] = forces[j] + table
+        return inputs, forces
+
     def initialize_episode(self, physics):
+        self.restore_nominal()
+        self._draw = None
+        if self._next is not None:
+            self._draw = trial_draw(self._spec, *self._next)
+            self._next = None
+            self._saved = vary_model(physics.model.ptr, self._draw)
+        self._trial_inputs, self._trial_forces = self._tables(self._draw)
         qpos, qvel, act = self._module.initial_state(physics, self._spec)
+        if self._draw is not None and self._draw.initial_state:
+            qpos = np.array(qpos, dtype=float)
+            for joint, offset in self._draw.initial_state:
+                adr = physics.model.ptr.joint(joint).qposadr[0]
+                qpos[adr : adr + len(offset)] += offset
         physics.data.qpos[:] = qpos
         physics.data.qvel[:] = qvel
         if physics.model.na:
@@ -100,26 +181,33 @@ class TrackingTask(base.Task):
             m = physics.model.ptr
             self._ids = (
                 np.array(
-                    [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a, _ in self._inputs],
+                    [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in self._input_targets],
                     dtype=int,
                 ),
                 np.array(
-                    [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, d.target) for d in self._forces],
+                    [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in self._force_targets],
                     dtype=int,
                 ),
             )
         super().initialize_episode(physics)
 
     def sample_grid(self, physics) -> SampleGrid:
-        """Returns the reference and disturbance tables of this task on ``physics``' model."""
+        """Returns the reference and disturbance tables of this task on ``physics``' model
+        (those of the trial under way: its draw's, with trial-varying conditions)."""
         m = physics.model.ptr
-        act = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a, _ in self._inputs]
-        body = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, d.target) for d in self._forces]
+        act = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in self._input_targets]
+        body = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in self._force_targets]
         return SampleGrid(
             self._ref_grid,
-            tuple(zip(act, self._input_grid, strict=True)),
-            tuple(zip(body, self._force_grid, strict=True)),
+            tuple(zip(act, self._trial_inputs, strict=True)),
+            tuple(zip(body, self._trial_forces, strict=True)),
         )
+
+    def trial_noise(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Returns the measurement noise of the trial under way on y and on ẏ, each
+        (N + 1, n_outputs) or None where there is none."""
+        draw = self._draw
+        return (None, None) if draw is None else (draw.noise, draw.noise_rate)
 
     def _sample(self, t: float) -> int | None:
         """Returns k with t = k·Δ (to 1e-6 Δ: float time accumulates round-off) inside the
@@ -131,20 +219,41 @@ class TrackingTask(base.Task):
 
     def before_step(self, action, physics):
         super().before_step(action, physics)
-        if not (self._inputs or self._forces):
+        if not (self._input_targets or self._force_targets):
             return
         t = physics.data.time
         k = self._sample(t)
         act_ids, body_ids = self._ids
-        for j, (_, signal) in enumerate(self._inputs):
-            value = self._input_grid[j][k] if k is not None else float(signal.evaluate(t))
+        for j in range(len(self._input_targets)):
+            value = self._trial_inputs[j][k] if k is not None else self._off_grid_input(j, t)
             physics.data.ctrl[act_ids[j]] += value
-        for j, dist in enumerate(self._forces):
-            if k is not None:
-                force = self._force_grid[j][k]
-            else:
-                force = [float(dist.signals[a].evaluate(t)) if a in dist.signals else 0.0 for a in "xyz"]
+        for j in range(len(self._force_targets)):
+            force = self._trial_forces[j][k] if k is not None else self._off_grid_force(j, t)
             physics.data.xfrc_applied[body_ids[j], :3] = force
+
+    def _varied(self, j: int, kind: str, t: float) -> tuple[float, float]:
+        """Returns (scale, time) at which the j-th disturbance of ``kind`` is evaluated."""
+        draw = self._draw
+        if draw is None or not draw.scale:
+            return 1.0, t
+        index = [i for i, d in enumerate(self._spec.disturbances) if d.type == kind][j]
+        return draw.scale[index], t - draw.delay[index]
+
+    def _off_grid_input(self, j: int, t: float) -> float:
+        """Returns input disturbance j at a time off the sample grid (random signals,
+        defined on the grid only, are 0 there)."""
+        if j >= len(self._inputs):
+            return 0.0
+        scale, at = self._varied(j, "input", t)
+        return scale * float(self._inputs[j][1].evaluate(at))
+
+    def _off_grid_force(self, j: int, t: float) -> list[float]:
+        """Returns force disturbance j at a time off the sample grid (random forces are 0)."""
+        if j >= len(self._forces):
+            return [0.0, 0.0, 0.0]
+        dist = self._forces[j]
+        scale, at = self._varied(j, "force", t)
+        return [scale * float(dist.signals[a].evaluate(at)) if a in dist.signals else 0.0 for a in "xyz"]
 
     def reference(self, t, order: int = 0) -> np.ndarray:
         """Returns y_d (order 0), ẏ_d or ÿ_d at time(s) t: (n_outputs,) for a scalar t,
@@ -196,17 +305,22 @@ class TrackingTask(base.Task):
                 refs = (ref[0].copy(), ref[1].copy(), ref[2].copy())
             else:
                 refs = tuple(self.reference(t, order) for order in range(3))
-            self._cache = (
-                *refs,
-                self.measured_output(physics),
-                np.array(physics.output_rates(), dtype=float),
-            )
+            y = self.measured_output(physics)
+            y_dot = np.array(physics.output_rates(), dtype=float)
+            seen, seen_rate = y, y_dot
+            draw = self._draw
+            if draw is not None and k is not None:  # what the law sees: y + n, ẏ + ṅ
+                if draw.noise is not None:
+                    seen = y + draw.noise[k]
+                if draw.noise_rate is not None:
+                    seen_rate = y_dot + draw.noise_rate[k]
+            self._cache = (*refs, seen, seen_rate, y)
             self._cache_time = t
         return self._cache
 
     def get_observation(self, physics):
         t = physics.data.time
-        y_d, yd_dot, yd_ddot, y, y_dot = self._signals(physics)
+        y_d, yd_dot, yd_ddot, y, y_dot, true_y = self._signals(physics)
         obs = collections.OrderedDict()
         obs["time"] = np.array([t])
         obs["reference"] = y_d
@@ -216,11 +330,14 @@ class TrackingTask(base.Task):
         obs["output_rate"] = y_dot
         obs["error"] = y_d - y
         obs["error_rate"] = yd_dot - y_dot
+        if self._noisy:
+            obs[TRUE_OUTPUT] = true_y
+            obs[TRUE_ERROR] = y_d - true_y
         obs.update(physics.state_observation())
         return obs
 
     def get_reward(self, physics):
-        y_d, _, _, y, _ = self._signals(physics)
+        y_d, _, _, _, _, y = self._signals(physics)  # what the plant did, without noise
         e = (y_d - y) / self._spec.tolerance
         return float(np.exp(-(e * e)).mean())
 

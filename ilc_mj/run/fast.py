@@ -169,7 +169,7 @@ class FastTrials:
         task: TrackingTask = env.task
         self._outer, self._watchers, self._policy = outer, tuple(watchers), policy
         self._n, self._limit, self._recorder = horizon, limit, recorder
-        self._task = task
+        self._task, self._physics = task, physics
         self._model, self._data = physics.model.ptr, physics.data.ptr
         m = self._model
         self._n_sub = round(float(env.control_timestep()) / m.opt.timestep)
@@ -178,14 +178,10 @@ class FastTrials:
         self._y_d = np.array(ref[:, 0])  # (N, n) y_d
         self._yd_dot = np.array(ref[:, 1])
         self._ref_rows = tuple(np.ascontiguousarray(ref[:, j]).tolist() for j in range(3))
-        # per actuator, the input disturbances added to its ctrl (in task order), as floats
-        adds: dict[int, list[list[float]]] = {}
-        for act, table in grid.inputs:
-            adds.setdefault(int(act), []).append(table[:horizon].tolist())
-        self._inputs_vec = grid.inputs
-        self._adds = tuple((a, tuple(tables)) for a, tables in adds.items())
-        self._forces = tuple((int(b), table[:horizon].tolist()) for b, table in grid.forces)
-        self._forces_vec = grid.forces
+        self._load_disturbances(grid)
+        # trial-varying conditions: each trial's disturbance tables and noise, read after its reset
+        self._conditioned = task.conditioned
+        self._noise: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
         self._dz_spec = None if dz is None else dz.deadzone_spec
         self._dz_channels: tuple[int, ...] = ()
         if dz is not None:
@@ -206,12 +202,27 @@ class FastTrials:
         self._rollout = rollout
         self._buffers: tuple[np.ndarray, ...] = ()
 
+    def _load_disturbances(self, grid) -> None:
+        """Takes the input and force disturbance tables of ``grid`` (a SampleGrid)."""
+        horizon = self._n
+        # per actuator, the input disturbances added to its ctrl (in task order), as floats
+        adds: dict[int, list[list[float]]] = {}
+        for act, table in grid.inputs:
+            adds.setdefault(int(act), []).append(table[:horizon].tolist())
+        self._inputs_vec = grid.inputs
+        self._adds = tuple((a, tuple(tables)) for a, tables in adds.items())
+        self._forces = tuple((int(b), table[:horizon].tolist()) for b, table in grid.forces)
+        self._forces_vec = grid.forces
+
     # --- one trial ------------------------------------------------------------------------
     def trial(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], str]:
         """Runs the next trial; returns (rows y_d, y, e, u, t, the signals, the loop that
         ran: ``rollout`` or ``lean``), as :func:`ilc_mj.run.runner.run_trials` records them.
         Raises dm_control's PhysicsError or FloatingPointError when the trial diverges."""
         self._outer.reset()  # the wrappers see the trial start, the physics is at t_0
+        if self._conditioned:  # the reset drew this trial's conditions
+            self._load_disturbances(self._task.sample_grid(self._physics))
+            self._noise = self._task.trial_noise()
         watching = tuple(w for w in self._watchers if w.watch_steps())
         policy = self._policy
         policy.begin_trial()
@@ -255,6 +266,7 @@ class FastTrials:
         dz, channels = self._dz_spec, self._dz_channels
         shaped = dz is not None or bool(adds)
         single = self._y_d.shape[1] == 1
+        noise, noise_rate = (None if a is None else a[:n].tolist() for a in self._noise)
         one_actuator = m.nu == 1
         keep_sensors = self._recorder is not None
         y_rows: list = [None] * n
@@ -273,11 +285,16 @@ class FastTrials:
                 if quantise is not None:
                     y = quantise(y)
                 y_d, yd_dot = yd_rows[k], rate_rows[k]
+                seen, seen_rate = y, y_dot
+                if noise is not None:  # what the law sees, y + n (the rows keep y)
+                    seen = [a + b for a, b in zip(y, noise[k], strict=True)]
+                if noise_rate is not None:
+                    seen_rate = [a + b for a, b in zip(y_dot, noise_rate[k], strict=True)]
                 if single:  # e = y_d − y, ė = ẏ_d − ẏ (ilc_mj.env.tracking's convention)
-                    e, e_dot = [y_d[0] - y[0]], [yd_dot[0] - y_dot[0]]
+                    e, e_dot = [y_d[0] - seen[0]], [yd_dot[0] - seen_rate[0]]
                 else:
-                    e = [a - b for a, b in zip(y_d, y, strict=False)]
-                    e_dot = [a - b for a, b in zip(yd_dot, y_dot, strict=False)]
+                    e = [a - b for a, b in zip(y_d, seen, strict=False)]
+                    e_dot = [a - b for a, b in zip(yd_dot, seen_rate, strict=False)]
                 t = d.time
                 u = act(k, t, e, e_dot, yd_dot, accel_rows[k], extra)
                 if shaped:  # a copy: u is the policy's record of its action
@@ -365,7 +382,10 @@ class FastTrials:
         y = task.quantise(at[:, self._out_adr])
         y_dot = at[:, self._rate_adr]
         check_outputs(y, self._final_output(), self._limit)
-        policy.record_trial(u, self._y_d - y, self._yd_dot - y_dot)
+        noise, noise_rate = self._noise  # the law learns from y + n, ẏ + ṅ; the rows keep y
+        seen = y if noise is None else y + noise[:n]
+        seen_rate = y_dot if noise_rate is None else y_dot + noise_rate[:n]
+        policy.record_trial(u, self._y_d - seen, self._yd_dot - seen_rate)
         return y, t, at
 
 
