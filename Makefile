@@ -21,7 +21,7 @@ quick: $(STAMP)
 	$(BIN)/ilc-mj bench --quick
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadgroup
 
 lint: $(STAMP)
 	$(BIN)/ruff check ilc_mj tests benchmarks

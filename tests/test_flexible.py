@@ -292,11 +292,17 @@ def flex_runs(tmp_path_factory):
     return runs
 
 
+#: the tests on ``flex_runs`` run in one xdist worker (``make test``: ``--dist loadgroup``), so
+#: the 40-s fixture is computed once
+FLEX_RUNS = pytest.mark.xdist_group("flex_runs")
+
+
 def _rms(x):
     return np.sqrt(np.mean(np.square(x[..., 0]), axis=1))
 
 
 @pytest.mark.slow
+@FLEX_RUNS
 def test_rms_s_falls_five_fold_by_trial_10(flex_runs):
     s = _rms(flex_runs["adaptive_dz"].signals["s"])
     assert s[0] / s[9] >= MIN_RMS_S_DROP, (
@@ -306,6 +312,7 @@ def test_rms_s_falls_five_fold_by_trial_10(flex_runs):
 
 
 @pytest.mark.slow
+@FLEX_RUNS
 def test_smooth_inverse_halves_the_trial_10_error(flex_runs):
     with_inv = flex_runs["adaptive_dz"].rms_error[9, 0]
     without = flex_runs["adaptive_nodz"].rms_error[9, 0]
@@ -316,6 +323,7 @@ def test_smooth_inverse_halves_the_trial_10_error(flex_runs):
 
 
 @pytest.mark.slow
+@FLEX_RUNS
 @pytest.mark.parametrize("name", ["adaptive_dz", "adaptive_nodz"])
 def test_converges_by_the_pinned_iteration(flex_runs, name):
     run = flex_runs[name]
@@ -329,6 +337,7 @@ def test_converges_by_the_pinned_iteration(flex_runs, name):
 
 
 @pytest.mark.slow
+@FLEX_RUNS
 @pytest.mark.parametrize("name", ["adaptive_dz", "adaptive_nodz"])
 def test_tip_deflection_stays_bounded(flex_runs, name):
     tip = np.abs(flex_runs[name].signals[TIP_SIGNAL][..., 0]).max(axis=1) * 1e3  # mm per trial
