@@ -36,6 +36,7 @@ from typing import Any
 from ilc_mj.bench import report
 from ilc_mj.bench.execute import Outcome, execute
 from ilc_mj.bench.layout import FINISHED, RUNS, read_summary
+from ilc_mj.bench.matrix import FLOOR_TRIALS, error_floor  # one definition, shared with the matrix
 from ilc_mj.bench.plan import Job, make_job
 from ilc_mj.config import DEFAULT_ITERATIONS, controller_overrides, load_task, task_names, task_path
 from ilc_mj.control.registry import get_law, law_names
@@ -45,8 +46,6 @@ from ilc_mj.run.results import Run, atomic_write, write_json
 
 #: the tasks as the catalogue has them
 NOMINAL: Mapping[str, Mapping[str, Any]] = {"nominal": {}}
-#: trials the error floor is the mean of (the last ones)
-FLOOR_TRIALS = 3
 SCORECARD_MD = "scorecard.md"
 SCORECARD_JSON = "scorecard.json"
 FORMAT = 1
@@ -210,12 +209,6 @@ def run_score(
     card = scorecard(plan, out)
     write_scorecard(card, out)
     return outcomes, card
-
-
-def error_floor(run: Run, trials: int = FLOOR_TRIALS) -> list[float]:
-    """Returns the mean of the last ``trials`` trials' max |e| per channel (display units)."""
-    last = run.max_error[-trials:] * run.display_scale()
-    return [float(v) for v in last.mean(axis=0)]
 
 
 def _row(entry: dict[str, Any], run: Run | None, tolerance: float, scored: str) -> dict[str, Any]:
