@@ -63,8 +63,9 @@ class TrackingTask(base.Task):
     Observations (all float arrays): ``time`` (1,), ``reference`` y_d, ``reference_rate``
     ẏ_d, ``reference_accel`` ÿ_d, ``output`` y (as measured: encoder quantisation
     applies), ``output_rate`` ẏ, ``error`` e, ``error_rate`` ė (each (n_outputs,), in the
-    output units) plus the plant's own state entries. Reward: mean over channels of
-    exp(−(e/tol)²), in [0, 1].
+    output units) plus the plant's own state entries; with measurement noise (module
+    docstring) y, ẏ, e, ė are the noisy ones and ``true_output``, ``true_error`` the plant's.
+    Reward: mean over channels of exp(−(e/tol)²) on the plant's e, in [0, 1].
 
     The reference and the time-varying disturbances are tabulated once on the sample
     grid t_k = k·Δ, k = 0 … N (the per-step path only looks them up); at a time off the

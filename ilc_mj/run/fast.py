@@ -35,8 +35,13 @@ bench's scene recorder) takes part by defining ``wrapped`` (the environment it w
 ``after_step(last)`` (called after every control step of a followed trial, which then
 runs in the lean loop); one that also defines ``after_rollout(model, states, spec)`` is
 instead given a rollout trial's physics states after every control step ((N, nstate),
-``mj_getState`` of ``spec``), and the trial stays in the rollout. Any other wrapper, or any other policy, keeps the run on the
-dm_control path (:func:`plan_fast` says why).
+``mj_getState`` of ``spec``), and the trial stays in the rollout. Any other wrapper, or
+any other policy, keeps the run on the dm_control path (:func:`plan_fast` says why).
+
+Trial-varying conditions (:mod:`ilc_mj.env.conditions`): each trial's disturbance tables
+are read from the task after its reset (which drew them), and its measurement noise enters
+only what the policy learns from: the e, ė handed to ``step_arrays`` (lean) or to
+``record_trial`` (rollout) are y_d − (y + n), ẏ_d − (ẏ + ṅ); the rows keep the plant's y.
 
 Failures are those of the dm_control path: a non-finite control of the policy (before
 the dead-zone, :func:`check_finite`) raises :class:`NonFinite`, a MuJoCo warning in a trial
