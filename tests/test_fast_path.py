@@ -172,7 +172,8 @@ def test_scene_recorder_gets_the_same_poses_on_both_paths(controller, kept):
         scenes.append(env.scene())
         paths.append(run.trial_path)
     ref, fast = scenes
-    assert paths[1] == ("fast:lean+rollout" if controller == "pd" else "fast:lean")
+    # a watched feed-forward trial stays in the rollout (SceneRecorder.after_rollout)
+    assert paths[1] == ("fast:rollout" if controller == "pd" else "fast:lean")
     assert sorted(fast.trials) == sorted(ref.trials) == list(kept)
     for i in kept:
         for key in ("t", "xpos", "xquat"):

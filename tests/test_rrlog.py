@@ -57,10 +57,12 @@ def _blueprint(path):
                 v["query"] = batch.column("ViewContents:query").to_pylist()[-1]
             if "TimeAxis:view_range" in names:
                 v["time_range"] = _cell(batch, "TimeAxis:view_range")
+            if "VisibleTimeRanges:ranges" in names:
+                v["visible"] = batch.column("VisibleTimeRanges:ranges").to_pylist()[-1]
         elif path_parts[0] == "container":
             parts[path_parts[1]] = {n: _cell(batch, n) for n in names if n.startswith("ContainerBlueprint")}
         elif path_parts[0] == "time_panel":
-            panel.update({n: _cell(batch, n) for n in names if "Timeline" in n or "timeline" in n})
+            panel.update({n: _cell(batch, n) for n in names if n.startswith("TimePanelBlueprint:")})
     return views, parts, panel
 
 
@@ -142,7 +144,7 @@ def test_every_run_opens_with_its_convergence_plot_drawn(logged):
     data (shown on any timeline) with a line per output and the tolerance."""
     path, run, _, drone = logged
     views, _, panel = _blueprint(path)
-    assert "sim_time" in panel.values()
+    assert panel["TimePanelBlueprint:timeline"] == "sim_time"
     entities = rrlog.recording_contents(path)["entities"]
     static = {c.entity_path for c in _chunks(path) if c.is_static}
     for r, units in ((run, ["deg"]), (drone, ["m", "deg"])):
@@ -197,16 +199,27 @@ def test_trials_are_coloured_apart_and_the_reference_stands_out(logged):
     assert colours[0] & 0xFF < 255, "… and translucent"
 
 
-def test_time_axes_span_each_run_s_own_horizon(logged):
+def test_time_axes_and_ranges_span_each_run_s_own_horizon(logged):
+    """Every trial plot's x axis and visible range are its run's horizon (the drone's is
+    shorter than the arm's here), and the time panel selects the open tab's."""
     path, run, _, drone = logged
-    views, _, _ = _blueprint(path)
+    views, _, panel = _blueprint(path)
+    horizons = set()
     for r in (run, drone):
         prefix = rrlog.entity_prefix(r.task, r.controller)
         plots = [v for v in views.values() if v.get("class") == "TimeSeries" and v["origin"] == prefix]
         assert plots
         horizon_ns = round(r.t.shape[0] * r.dt * 1e9)
+        horizons.add(horizon_ns)
         for v in plots:
             assert v["time_range"] == {"start": 0, "end": horizon_ns}, v["name"]
+            (visible,) = v["visible"]
+            assert visible["timeline"] == "sim_time", v["name"]
+            assert visible["range"] == {"start": 0, "end": horizon_ns}, v["name"]
+    assert len(horizons) == 2, "the two runs' horizons differ: a test that can tell them apart"
+    first = round(run.t.shape[0] * run.dt * 1e9)  # the recording opens on the first run
+    assert panel["TimePanelBlueprint:time_selection"] == {"min": 0, "max": first}
+    assert panel["TimePanelBlueprint:timeline"] == "sim_time"
 
 
 def test_runs_are_grouped_by_plant_then_task(logged):
@@ -265,37 +278,78 @@ def test_scene_round_trips_through_npz(logged, tmp_path):
     np.testing.assert_allclose(loaded.trials[3].xpos, scene.trials[3].xpos, atol=1e-6)
 
 
-def _scene_alpha(path, entity):
-    chunks = [c for c in _chunks(path, entity) if c.is_static]
-    colours = [
+def _scene_colours(path, entity):
+    """The colours (RGBA as one int each) of a Boxes3D entity's static style."""
+    return [
         v
-        for c in chunks
-        if "Boxes3D:colors" in c.to_record_batch().schema.names
+        for c in _chunks(path, entity)
+        if c.is_static and "Boxes3D:colors" in c.to_record_batch().schema.names
         for v in c.to_record_batch().column("Boxes3D:colors").to_pylist()[-1]
     ]
-    return {int(v) & 0xFF for v in colours}
 
 
-def test_run_rrd_logs_every_trial_live_and_ghosts_the_earlier_ones(tmp_path, capsys):
+def test_run_rrd_writes_the_finished_run_with_earlier_trials_ghosted(tmp_path, capsys):
+    """A file appears only when the run ends, so it holds the run as a bench logs it."""
     rrd = tmp_path / "live.rrd"
     args = ["run", TASK, "-c", "pd", "-k", "4", "--set", "horizon_steps=200", "--out", str(tmp_path)]
     assert main([*args, "--rrd", str(rrd)]) == 0
     assert f"recording {rrd}" in capsys.readouterr().out
+    p = "/srv02_rigid/sine/pd"
+    assert not list(tmp_path.glob(".*.tmp"))
+    rows = [c for c in _chunks(rrd, f"{p}/metrics") if not c.is_static]
+    assert sum(c.num_rows for c in rows) == 4, "every trial's metrics"
+    names = _static_names(rrd)
+    assert names[f"{p}/tracking/deg/trials"] == ["reference", "trial 1", "trial 2", "trial 4"]
+    ghost = round(255 * rrlog.GHOST_ALPHA)
+    alphas = [int(v) & 0xFF for v in _scene_colours(rrd, f"{p}/scene/trials/boxes")]
+    n = len(alphas) // 3  # trials 1, 2, 4 side by side
+    assert set(alphas[: 2 * n]) == {ghost} and ghost not in alphas[2 * n :]
+    views, _, _ = _blueprint(rrd)
+    scene = [v for v in views.values() if v.get("class") == "3D"]
+    assert scene[0]["query"] == ["+ $origin/world/**", "+ $origin/trials/**"]
+
+
+def test_a_viewer_gets_every_trial_as_it_ends_and_earlier_ones_ghosted(tmp_path):
+    spec = ilc_mj.load_task(TASK, horizon_steps=200)
+    live = rrlog.LiveRun(spec, "pd", path=tmp_path / "live.rrd", per_trial=True)
+    run = run_controller(spec, "pd", 4, on_trial=live.on_trial, env=live.env)
+    rrd = live.close(run)
     contents = rrlog.recording_contents(rrd)
     p = "/srv02_rigid/sine/pd"
     for trial in (1, 2, 3, 4):
         assert f"{p}/error/deg/trial_{trial:03d}" in contents["entities"]
         assert f"{p}/scene/trial_{trial:03d}/boxes" in contents["entities"]
-    assert not list(tmp_path.glob(".*.tmp"))
     ghost = round(255 * rrlog.GHOST_ALPHA)
-    assert _scene_alpha(rrd, f"{p}/scene/trial_001/boxes") == {ghost}
-    assert _scene_alpha(rrd, f"{p}/scene/trial_002/boxes") == {ghost}
-    assert ghost not in _scene_alpha(rrd, f"{p}/scene/trial_004/boxes")
+    alpha = {
+        t: {int(v) & 0xFF for v in _scene_colours(rrd, f"{p}/scene/trial_{t:03d}/boxes")} for t in (1, 2, 4)
+    }
+    assert alpha[1] == alpha[2] == {ghost} and ghost not in alpha[4]
     views, _, _ = _blueprint(rrd)
     scene = [v for v in views.values() if v.get("class") == "3D"]
     assert scene[0]["query"] == ["+ $origin/world/**", *(f"+ $origin/trial_{i:03d}/**" for i in (1, 2, 4))]
-    names = _static_names(rrd)
-    assert names[f"{p}/tracking/deg/trial_004"] == ["trial 4"]
+    assert _static_names(rrd)[f"{p}/tracking/deg/trial_004"] == ["trial 4"]
+
+
+def test_scene_poses_of_a_rollout_trial_are_those_of_the_per_step_loop():
+    """The fast path keeps a watched feed-forward trial in its rollout (after_rollout):
+    the poses are bitwise those the per-step loop samples (after_step)."""
+    spec = ilc_mj.load_task(TASK, horizon_steps=333)
+
+    class Stepping(rrlog.SceneRecorder):
+        after_rollout = None  # the fast path then runs the trial in its per-step loop
+
+    scenes = {}
+    for kind in (rrlog.SceneRecorder, Stepping):
+        env = kind(ilc_mj.make(spec), trials=(1, 3))
+        run = run_controller(spec, "pd", 3, env=env)
+        scenes[kind] = env.scene()
+        # trial 2 is not watched: a rollout either way
+        assert run.trial_path == ("fast:rollout" if kind is rrlog.SceneRecorder else "fast:lean+rollout")
+    a, b = scenes[rrlog.SceneRecorder], scenes[Stepping]
+    assert sorted(a.trials) == sorted(b.trials) == [1, 3]
+    for i in a.trials:
+        for field in ("t", "xpos", "xquat"):
+            np.testing.assert_array_equal(getattr(a.trials[i], field), getattr(b.trials[i], field))
 
 
 def test_sink_flags_are_exclusive(capsys):

@@ -55,6 +55,7 @@ import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.encodings import TimeInt
 
 from ilc_mj.env import make
 from ilc_mj.run.results import Run, atomic_write
@@ -255,6 +256,9 @@ class SceneRecorder:
         self._k = 0
         self._samples: list[tuple[float, np.ndarray, np.ndarray]] = []
         self._done: dict[int, TrialPoses] = {}
+        # dm_control's final step of a trial (its episode ends there: not sampled)
+        self._last = env.task.spec.horizon_steps - 1 if hasattr(env, "task") else -1
+        self._scratch: tuple[Any, Any] | None = None  # (MjModel, MjData) for after_rollout
 
     def _recording(self) -> bool:
         return self.keep is None or self.trial in self.keep
@@ -303,6 +307,27 @@ class SceneRecorder:
         self._k += 1
         if self._recording() and self._k % self.stride == 0 and not last:
             self._sample()
+
+    def after_rollout(self, model, states: np.ndarray, spec) -> None:
+        """Samples a trial the runner's fast path played in one ``mujoco.rollout``:
+        ``states`` (N, nstate) is the physics state (``mj_getState`` of ``spec``) after each
+        control step. The poses are those :meth:`after_step` reads after the same steps
+        (``mj_kinematics`` of the same state, into a scratch ``MjData``), so the trial
+        keeps the rollout instead of the per-step loop."""
+        if not self._recording():
+            self._k += states.shape[0]
+            return
+        if self._scratch is None or self._scratch[0] is not model:
+            self._scratch = (model, mujoco.MjData(model))
+        data, ids = self._scratch[1], self.geometry.bodies
+        last = self._last
+        for j in range(self.stride - 1 - self._k % self.stride, states.shape[0], self.stride):
+            if self._k + j == last:
+                break  # dm_control's final step: after_step does not sample it either
+            mujoco.mj_setState(model, data, states[j], spec)
+            mujoco.mj_kinematics(model, data)
+            self._samples.append((float(data.time), np.array(data.xpos[ids]), np.array(data.xquat[ids])))
+        self._k += states.shape[0]
 
     def poses(self, trial: int) -> TrialPoses | None:
         """Returns the poses of ``trial`` if it was kept (the running trial included)."""
@@ -1237,13 +1262,28 @@ def _log_world(stream: rr.RecordingStream, path: str, g: SceneGeometry) -> None:
 # --- blueprints ------------------------------------------------------------------------------
 
 
+def _horizon_range(horizon: float) -> rr.TimeRange:
+    """0 to a run's own horizon (s), whatever the longest run of the recording."""
+    return rr.TimeRange(
+        start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
+        end=rrb.TimeRangeBoundary.absolute(seconds=max(horizon, 1e-3)),
+    )
+
+
 def _time_axis(horizon: float) -> rrb.TimeAxis:
-    """The x axis of a trial plot: the run's own horizon, whatever the longest run."""
-    return rrb.TimeAxis(
-        view_range=rr.TimeRange(
-            start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
-            end=rrb.TimeRangeBoundary.absolute(seconds=max(horizon, 1e-3)),
-        )
+    """The x axis of a trial plot: the run's own horizon."""
+    return rrb.TimeAxis(view_range=_horizon_range(horizon))
+
+
+def time_panel(view: RunView) -> rrb.TimePanel:
+    """The time panel on ``sim_time`` with ``view``'s horizon selected (and looped when
+    played): one panel serves every tab, so it follows the tab a blueprint opens on."""
+    end = TimeInt(seconds=max(view.horizon, 1e-3))
+    return rrb.TimePanel(
+        timeline="sim_time",
+        time_selection=rrb.components.AbsoluteTimeRange(TimeInt(seconds=0.0), end),
+        loop_mode="selection",
+        play_state="paused",
     )
 
 
@@ -1265,6 +1305,7 @@ def run_container(view: RunView, name: str | None = None) -> rrb.Container:
             contents=contents,
             name=title,
             axis_x=_time_axis(view.horizon),
+            time_ranges=rrb.VisibleTimeRange("sim_time", _horizon_range(view.horizon)),
         )
 
     right: list[Any] = []
@@ -1321,7 +1362,8 @@ def find_view(views: Sequence[RunView], active: str | None) -> RunView | None:
 def blueprint_of(views: Sequence[RunView], active: str | None = None) -> rrb.Blueprint:
     """Returns the layout of a recording: nested tabs, plant > task > controller (a level
     with one entry is left out), ``active`` (a run's title ``task · controller`` or entity
-    path) selected, else the first run; the ``sim_time`` timeline selected."""
+    path) selected, else the first run; the ``sim_time`` timeline selected, the
+    chosen run's horizon the time panel's selection (:func:`time_panel`)."""
     views = sorted(views, key=lambda v: v.order)
     chosen = find_view(views, active) or views[0]
     tree: dict[str, dict[str, list[RunView]]] = {}
@@ -1351,7 +1393,7 @@ def blueprint_of(views: Sequence[RunView], active: str | None = None) -> rrb.Blu
         pick = (c_rest or c_plant) if plant == c_plant else next(iter(tasks))
         plants.append((plant, tabs(task_items, pick, plant)))
     body = tabs(plants, c_plant)
-    return rrb.Blueprint(body, rrb.TimePanel(timeline="sim_time"), collapse_panels=False)
+    return rrb.Blueprint(body, time_panel(chosen), collapse_panels=False)
 
 
 def blueprint(runs: Iterable[Run], scene: bool = True) -> rrb.Blueprint:
@@ -1401,8 +1443,12 @@ class LiveRun:
 
     Pass :attr:`env` (the task's environment wrapped in a :class:`SceneRecorder` that
     keeps every trial) and :meth:`on_trial` to ``run_controller``; :meth:`close` at the
-    end (an ``.rrd`` is renamed into place only then). Every trial is logged; the views
-    show trials 1, 2 and the latest, earlier ones as ghosts in the 3D scene.
+    end. A viewer (``spawn`` / ``connect``) is sent every trial as it ends; the views show
+    trials 1, 2 and the latest, earlier ones as ghosts in the 3D scene. An ``.rrd`` file
+    appears only when closed (renamed into place), so it gets the finished run at once,
+    as ``ilc-mj bench`` logs one (:meth:`RunLogger.log_run`: one entity per plot, trials
+    1, 2 and the last, every trial's metrics): logging then costs a few send_columns
+    calls per run, not per trial (``benchmarks/bench_logging.py``).
     """
 
     def __init__(
@@ -1414,6 +1460,7 @@ class LiveRun:
         spawn: bool = False,
         connect: str | None = None,
         recording_id: str = "",
+        per_trial: bool | None = None,
     ):
         self.env = SceneRecorder(make(spec), trials=None)
         self.task, self.controller = spec.name, controller
@@ -1422,13 +1469,18 @@ class LiveRun:
         )
         self.logger: RunLogger | None = None
         self.logged = 0
+        # ``per_trial``: log each trial as it ends (default: for a viewer, not for a file)
+        self.deferred = not per_trial if per_trial is not None else path is not None
 
     def _shown(self, iterations: int) -> tuple[int, ...]:
         return scene_trials(iterations)
 
     def on_trial(self, run: Run) -> None:
         """Logs the trials of ``run`` not logged yet (called after every trial) and
-        re-colours the trials shown before (the latest is the last colour)."""
+        re-colours the trials shown before (the latest is the last colour); nothing for
+        a file (:meth:`close` logs the run)."""
+        if self.deferred:
+            return
         if self.logger is None:
             self.logger = RunLogger(self.recording.stream, run, self.env.geometry)
         for trial in range(self.logged + 1, run.iterations + 1):
@@ -1448,20 +1500,40 @@ class LiveRun:
             self.recording.send_blueprint(blueprint_of([view]))
 
     def close(self, run: Run | None = None, keep: bool = True) -> Path | None:
-        """Logs the run's summary and closes the recording; returns the ``.rrd`` path."""
-        if run is not None:
+        """Logs the run's summary (a file: the whole run) and closes the recording;
+        returns the ``.rrd`` path."""
+        if run is not None and self.deferred:
+            scene = self.env.scene()
+            shown = scene_trials(run.iterations)
+            kept = Scene(scene.geometry, {i: p for i, p in scene.trials.items() if i in shown})
+            RunLogger(self.recording.stream, run, scene.geometry).log_run(run, kept)
+        elif run is not None:
             if self.logger is None:
                 self.logger = RunLogger(self.recording.stream, run, self.env.geometry)
             self.logger.log_info(run)
         return self.recording.close(keep=keep)
 
 
-def write_recording(path: str | Path, runs: Sequence[tuple[Run, Scene | None]], recording_id: str) -> Path:
-    """Logs finished runs (with their scenes) into one ``.rrd`` file, atomically."""
-    with Recording(recording_id, path=path) as rec:
+def write_recording(
+    path: str | Path | None,
+    runs: Sequence[tuple[Run, Scene | None]],
+    recording_id: str,
+    *,
+    spawn: bool = False,
+    connect: str | None = None,
+) -> Path | None:
+    """Logs finished runs (with their scenes) into one recording: the ``.rrd`` file
+    ``path`` (written atomically; returned), or, with ``path`` None, a spawned viewer
+    (``spawn``) or the gRPC address ``connect`` (None returned). A viewer is sent the
+    layout of every run before their data (a file gets its final one first anyway)."""
+    sink = {"spawn": True} if spawn else {"connect": connect} if connect is not None else {}
+    initial = None
+    if sink:
+        initial = blueprint([r for r, _ in runs], scene=any(s is not None for _, s in runs))
+    with Recording(recording_id, path=path, blueprint=initial, **sink) as rec:
         for run, scene in runs:
             RunLogger(rec.stream, run, None if scene is None else scene.geometry).log_run(run, scene)
-    return Path(path)
+    return None if path is None else Path(path)
 
 
 def recording_contents(path: str | Path) -> dict[str, list[str]]:
