@@ -338,7 +338,7 @@ def _disturbance(table: Any, where: str, prefix: str) -> tuple[DisturbanceSpec, 
     if not isinstance(table, Mapping):
         raise ConfigError(where, prefix, f"must be a table, got {table!r}")
     kind = table.get("type")
-    if kind not in _DISTURBANCE_KEYS:
+    if not isinstance(kind, str) or kind not in _DISTURBANCE_KEYS:  # a list is no type name
         raise ConfigError(
             where,
             f"{prefix}.type",

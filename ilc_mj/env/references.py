@@ -484,7 +484,7 @@ def build(table: Any, where: str) -> Trajectory:
     if not isinstance(table, Mapping):
         raise ConfigError(where, "", f"must be a trajectory table or a number, got {table!r}")
     kind = table.get("type")
-    if kind not in _BUILDERS:
+    if not isinstance(kind, str) or kind not in _BUILDERS:  # a list or table is no type name
         raise ConfigError(where, "type", f"unknown trajectory type {kind!r} (known: {', '.join(TYPES)})")
     return _BUILDERS[kind](table, where)
 
