@@ -1,4 +1,4 @@
-"""Command line: ``ilc-mj list | show | run | bench | compare | score | sweep | report``.
+"""Command line: ``ilc-mj list | show | run | bench | compare | score | sweep | report | verify``.
 
 ``main(argv) -> int`` never lets a failure escape as a traceback (unless ``--debug``): it
 prints one line on stderr naming what was wrong and where, and returns the exit code of
@@ -56,6 +56,7 @@ from ilc_mj.bench.score import (
     scored_failures,
     totals_table,
 )
+from ilc_mj.bench.verify import SKIPPED, verify
 from ilc_mj.config import (
     NO_CONDITIONS,
     controller_overrides,
@@ -249,7 +250,8 @@ def _cmd_run(args) -> int:
             raise IlcError("--rrd / --spawn / --connect record a controller's trials; give --controller")
         spec = load_task(args.task, **sets)
         return _open_loop_run(spec, args.quiet)
-    spec = load_task(args.task, **controller_overrides(args.controller, sets))
+    overrides = controller_overrides(args.controller, sets)
+    spec = load_task(args.task, **overrides)
     if args.controller not in spec.controllers:
         close = difflib.get_close_matches(args.controller, spec.controllers, n=3)
         raise ConfigError(
@@ -300,6 +302,7 @@ def _cmd_run(args) -> int:
             env=None if live is None else live.env,
             path=args.path,
             stop_diverging=args.stop_diverging,
+            overrides=overrides,
         )
         save(run)
     except KeyboardInterrupt:  # outside a trial (a learning update, a save): what is saved stays
@@ -518,6 +521,8 @@ def _cmd_bench(args) -> int:
         on_done=reporter.done,
         on_trial=reporter.trial,
     )
+    for note in outcome.notes:  # a stale lock taken over
+        print(f"ilc-mj: note: {note}", file=sys.stderr)
     if outcome.interrupted_by is not None:
         _report_interrupt(outcome)
         return outcome.exit_code
@@ -762,6 +767,27 @@ def _cmd_sweep(args) -> int:
         if outcome.interrupted:
             print(f"stopped: ilc-mj sweep --resume {directory} finishes it", file=sys.stderr)
     return outcome.exit_code
+
+
+def _cmd_verify(args) -> int:
+    """``ilc-mj verify RESULTS_DIR``: re-run every finished run; bitwise identical or not."""
+    directory = Path(args.results)
+    entries = read_summary(directory)["jobs"]
+    bar = progress_bar(len(entries), "verify", args.quiet)
+    checks = verify(directory, workers=args.jobs or 1, on_check=lambda c: bar.update())
+    bar.close()
+    rows = [
+        (c.task, c.controller, c.verdict, "; ".join(x for x in (c.detail, *c.notes) if x)) for c in checks
+    ]
+    header = [("task",), ("controller",), ("run again",), ("detail",)]
+    print("\n".join(render_table(header, rows, [False] * 4)))
+    checked = [c for c in checks if c.verdict != SKIPPED]
+    same = sum(c.identical for c in checked)
+    print(
+        f"{same} of {len(checked)} finished runs bitwise identical"
+        + (f", {len(checks) - len(checked)} not finished" if len(checked) < len(checks) else "")
+    )
+    return EXIT_OK if checked and same == len(checked) else EXIT_FAILED
 
 
 def _cmd_report(args) -> int:
@@ -1048,6 +1074,14 @@ def build_parser() -> argparse.ArgumentParser:
     p_rep.add_argument("--recording", action="store_true", help="also rebuild recording.rrd")
     p_rep.add_argument("--quiet", "-q", action="store_true", help="print only the path")
     p_rep.set_defaults(func=_cmd_report)
+
+    p_ver = sub.add_parser(
+        "verify", help="re-run a results directory's runs: is each bitwise identical to the saved one?"
+    )
+    p_ver.add_argument("results", metavar="RESULTS_DIR", help="a bench or compare directory")
+    p_ver.add_argument("--jobs", "-j", type=int, metavar="N", help="worker processes (default 1)")
+    p_ver.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    p_ver.set_defaults(func=_cmd_verify)
     for command in sub.choices.values():  # --debug after the sub-command too
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=debug_help)
     return parser

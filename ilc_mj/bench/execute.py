@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import json
 import multiprocessing
 import os
+import platform
 import queue as queue_module
 import signal
 import threading
@@ -22,7 +24,7 @@ import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +36,7 @@ from ilc_mj.bench.layout import (
     FORMAT,
     RUNS,
     SUMMARY,
+    DirectoryLock,
     clean_temporaries,
     read_summary,
     run_finished,
@@ -43,6 +46,8 @@ from ilc_mj.bench.layout import (
 from ilc_mj.bench.plan import Job
 from ilc_mj.config import load_task
 from ilc_mj.env import make
+from ilc_mj.errors import IlcError
+from ilc_mj.run.results import project_revision, run_inputs
 from ilc_mj.run.runner import run_controller
 
 #: thread pools of numpy's BLAS: one per worker (the arrays here are small)
@@ -88,6 +93,7 @@ def run_job(
             env=env,
             path=path,
             stop_diverging=job.stop_diverging,
+            overrides=job.overrides,
         )
         runs_dir = directory / RUNS
         if run.iterations:
@@ -125,6 +131,7 @@ def _entry(job: Job, status: str, message: str, wall: float, run) -> dict[str, A
                 "file": f"{RUNS}/{job.stem}.json",
                 "finished_iterations": run.iterations,
                 "converged_at": run.converged_at,
+                "inputs": run.provenance.get("inputs"),
                 "final_max_abs_error_display": (run.max_error[-1] * scale).tolist()
                 if run.iterations
                 else None,
@@ -192,6 +199,7 @@ class Outcome:
     directory: Path
     summary: dict[str, Any]
     interrupted_by: int | None = None  # the signal number, if stopped
+    notes: list[str] = field(default_factory=list)  # what the user should know (a lock taken over)
 
     @property
     def exit_code(self) -> int:
@@ -240,9 +248,46 @@ def execute(
     the runner's trial path (``auto``, ``fast``, ``dm_control``: :mod:`ilc_mj.run.fast`).
     ``summary.json`` is written before the first job (every job ``incomplete``), after
     every job, and at the end — also when stopped by Ctrl-C or SIGTERM.
+
+    The directory is locked while it runs (:class:`~ilc_mj.bench.layout.DirectoryLock`: an
+    IlcError when another bench is writing it). With ``resume``, a finished run whose
+    inputs changed since (:func:`~ilc_mj.run.results.run_inputs`: the task files, the
+    overrides, the iterations, the law) is redone.
     """
     directory = Path(directory)
     (directory / RUNS).mkdir(parents=True, exist_ok=True)
+    lock = DirectoryLock(directory)
+    try:
+        outcome = _execute(
+            jobs, directory, workers, kind, options, figures, resume, path, on_start, on_done, on_trial
+        )
+    finally:
+        lock.release()
+    if lock.note:
+        outcome.notes.append(lock.note)
+    return outcome
+
+
+def _changed_inputs(job: Job, saved: dict[str, Any], specs: dict[str, Any]) -> str:
+    """Returns why a finished run's inputs are not the job's now ("" when they are):
+    ``saved`` is its run JSON; ``specs`` caches the tasks loaded."""
+    recorded = (saved.get("provenance") or {}).get("inputs")
+    if recorded is None:
+        return "its run records no inputs digest"
+    key = json.dumps([job.task, job.overrides], sort_keys=True, default=str)
+    try:
+        if key not in specs:
+            specs[key] = load_task(job.task, **job.overrides)
+        now = run_inputs(specs[key], job.controller, job.iterations, job.overrides)
+    except IlcError as err:
+        return f"its task no longer loads ({err})"
+    return "" if now == recorded else "its inputs changed (task files, overrides, iterations or law)"
+
+
+def _execute(
+    jobs, directory, workers, kind, options, figures, resume, path, on_start, on_done, on_trial
+) -> Outcome:
+    """:func:`execute` in the locked directory."""
     clean_temporaries(directory)
     old = read_summary(directory) if resume and (directory / SUMMARY).is_file() else {}
     summary: dict[str, Any] = {
@@ -253,12 +298,18 @@ def execute(
         "options": options or old.get("options", {}),
         "host": {"cpus": os.cpu_count()},
         "versions": versions(),
+        "provenance": {"ilc_mj": project_revision(), "platform": platform.platform()},
     }
     entries: dict[str, dict[str, Any]] = {}
     previous = {e.get("stem"): e for e in old.get("jobs", [])}
     pending: list[Job] = []
+    specs: dict[str, Any] = {}
     for job in jobs:
         saved = run_finished(directory, job.stem) if resume else None
+        changed = _changed_inputs(job, saved, specs) if saved is not None else ""
+        if changed:  # its JSON goes: a run's JSON on disk is finished, and current
+            (directory / RUNS / f"{job.stem}.json").unlink()
+            saved = None
         if saved is not None and previous.get(job.stem, {}).get("status") in FINISHED:
             entries[job.stem] = previous[job.stem]
         elif saved is not None:
@@ -268,7 +319,7 @@ def execute(
                 **job.to_dict(),
                 "stem": job.stem,
                 "status": "incomplete",
-                "message": "not run yet",
+                "message": f"to redo: {changed}" if changed else "not run yet",
             }
             pending.append(job)
     pending.sort(key=lambda j: -j.cost)  # longest first: the best finish on few cores

@@ -7,6 +7,7 @@
       figures/*.png           per-run and per-table figures (ilc_mj.bench.figures)
       recording.rrd           one rerun recording of every finished run (ilc_mj.bench.rrlog)
       report.md               thesis tables with our numbers beside them (ilc_mj.bench.report)
+      .lock                   while a bench writes it: its pid (DirectoryLock)
 
 A job is finished when its ``runs/<stem>.json`` (and ``.npz``) exist with status complete,
 diverged or diverging and both read back (a truncated ``.npz`` is a damaged run: not finished).
@@ -18,7 +19,8 @@ import contextlib
 import dataclasses
 import datetime as _dt
 import json
-import sys
+import os
+import socket
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -26,6 +28,7 @@ from typing import Any
 from ilc_mj.bench import rrlog
 from ilc_mj.errors import IlcError
 from ilc_mj.run.results import DamagedRun, Run, write_json
+from ilc_mj.run.results import versions as versions  # the summary's, as each run's
 
 FORMAT = 1
 SUMMARY = "summary.json"
@@ -33,6 +36,8 @@ RUNS = "runs"
 FIGURES = "figures"
 RECORDING = "recording.rrd"
 REPORT = "report.md"
+#: the lock file of the bench writing a results directory (:class:`DirectoryLock`)
+LOCK = ".lock"
 FINISHED = ("complete", "diverged", "diverging")
 
 
@@ -101,14 +106,84 @@ def clean_temporaries(directory: Path) -> None:
                     npz.unlink()
 
 
-def versions() -> dict[str, str]:
-    import importlib.metadata as md
+class DirectoryLock:
+    """``<results>/.lock``: the pid (and host) of the bench writing a results directory, so
+    that a second bench (``--resume``) on it is refused. Made atomically with its content
+    (written beside it, then hard-linked into place); a lock whose pid no longer runs on
+    this host is stale and taken over, :attr:`note` saying so. :meth:`release` removes it."""
 
-    out = {"python": sys.version.split()[0]}
-    for dist in ("mujoco", "dm-control", "rerun-sdk", "numpy"):
-        with contextlib.suppress(md.PackageNotFoundError):
-            out[dist] = md.version(dist)
-    return out
+    _held: set[Path] = set()  # the directories this process holds
+
+    def __init__(self, directory: Path):
+        self.path = Path(directory) / LOCK
+        self.note = ""
+        self._take()
+
+    def _take(self) -> None:
+        me = {"pid": os.getpid(), "host": socket.gethostname()}
+        me["started"] = _dt.datetime.now().isoformat(timespec="seconds")
+        for _ in range(3):  # a racing take-over: the loser sees the winner's live pid
+            if self._link(me):
+                DirectoryLock._held.add(self.path.resolve())
+                return
+            holder = self._holder()
+            if holder is not None and self._alive(holder):
+                raise IlcError(
+                    f"{self.path.parent}: another bench is writing it (pid {holder.get('pid')} on "
+                    f"{holder.get('host')}, since {holder.get('started', '?')}); wait for it to finish, "
+                    f"or delete {self.path} if no bench runs there"
+                )
+            self.note = (
+                f"{self.path.parent}: took over the lock of pid {holder.get('pid')} (no longer running)"
+                if holder
+                else f"{self.path.parent}: replaced an unreadable lock file"
+            )
+            with contextlib.suppress(FileNotFoundError):
+                self.path.unlink()
+        raise IlcError(f"{self.path}: cannot take the lock (other benches keep taking it)")
+
+    def _link(self, content: dict[str, Any]) -> bool:
+        tmp = self.path.with_name(f".lock.{os.getpid()}.new")  # not a .tmp: cleaning spares it
+        tmp.write_text(json.dumps(content))
+        try:
+            os.link(tmp, self.path)
+            return True
+        except FileExistsError:
+            return False
+        finally:
+            tmp.unlink()
+
+    def _holder(self) -> dict[str, Any] | None:
+        try:
+            data = json.loads(self.path.read_text())
+        except (OSError, ValueError):
+            return None
+        return data if isinstance(data, dict) and isinstance(data.get("pid"), int) else None
+
+    def _alive(self, holder: dict[str, Any]) -> bool:
+        """Whether the holder may still be writing: a live pid on this host (this process
+        only while it holds the lock: an earlier bench of it that failed left it), or any
+        pid on another host (it cannot be checked from here)."""
+        if holder.get("host") != socket.gethostname():
+            return True
+        pid = holder["pid"]
+        if pid == os.getpid():
+            return self.path.resolve() in DirectoryLock._held
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:  # it runs, as another user
+            return True
+        return True
+
+    def release(self) -> None:
+        """Removes the lock (if it is still this process's)."""
+        DirectoryLock._held.discard(self.path.resolve())
+        holder = self._holder()
+        if holder is not None and holder.get("pid") == os.getpid():
+            with contextlib.suppress(FileNotFoundError):
+                self.path.unlink()
 
 
 def write_summary(directory: Path, summary: dict[str, Any], entries: dict[str, dict]) -> None:

@@ -11,8 +11,14 @@ diffable) beside ``<stem>.npz`` (compressed arrays). Both are written atomically
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import hashlib
+import importlib.metadata as md
 import json
 import os
+import platform
+import subprocess
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
@@ -21,7 +27,10 @@ from typing import Any
 
 import numpy as np
 
+from ilc_mj.config import OVERRIDE
+from ilc_mj.env import references
 from ilc_mj.errors import IlcError
+from ilc_mj.resources import tasks_dir
 from ilc_mj.run import metrics
 
 FORMAT = 1
@@ -132,6 +141,9 @@ class Run:
     #: the trial-varying conditions it ran under (``ilc_mj.env.conditions.describe``); {}:
     #: identically reset, noise-free trials
     conditions: dict[str, Any] = field(default_factory=dict)
+    #: what made it (:func:`provenance`): project version and revision, the task files'
+    #: sha256, the overrides, the inputs digest ``--resume`` compares, versions, platform
+    provenance: dict[str, Any] = field(default_factory=dict)
 
     @property
     def iterations(self) -> int:
@@ -200,6 +212,7 @@ class Run:
             "extra_experiments": self.extra_experiments,
             "theory": self.theory_summary(),
             "conditions": self.conditions,
+            "provenance": self.provenance,
             "metrics": {
                 "max_abs_error": self.max_error.tolist(),
                 "rms_error": self.rms_error.tolist(),
@@ -299,6 +312,7 @@ class Run:
             probes=probes,
             theory=theory,
             conditions=summary.get("conditions", {}),
+            provenance=summary.get("provenance", {}),
         )
 
 
@@ -339,3 +353,122 @@ def check_file(path: Path, what: str) -> Path:
 def run_stem(task: str, controller: str) -> str:
     """Returns the file stem of a run: ``srv02_rigid_sine__pd``."""
     return f"{task.replace('/', '_')}__{controller}"
+
+
+# --- provenance -------------------------------------------------------------------------
+#: the distributions whose versions a run records (beside Python's)
+VERSIONED = ("mujoco", "dm-control", "numpy", "scipy", "rerun-sdk")
+_PACKAGE = Path(__file__).resolve().parents[1]  # the ilc_mj package directory
+
+
+def versions() -> dict[str, str]:
+    """Returns the versions of Python and of the distributions results depend on."""
+    out = {"python": platform.python_version()}
+    for dist in VERSIONED:
+        with contextlib.suppress(md.PackageNotFoundError):
+            out[dist] = md.version(dist)
+    return out
+
+
+def _git(*args: str) -> str:
+    done = subprocess.run(
+        ["git", "-C", str(_PACKAGE), *args], capture_output=True, text=True, timeout=30, check=True
+    )
+    return done.stdout.strip()
+
+
+@functools.lru_cache(maxsize=1)
+def project_revision() -> dict[str, Any]:
+    """Returns ``{"version", "revision", "dirty"}``: the package's version and, when it runs
+    from its own git checkout, the commit (``git rev-parse HEAD``) and whether tracked files
+    differ from it; ``revision`` and ``dirty`` are None without git (a wheel, no git
+    binary, another repository). Read once per process."""
+    try:
+        version = md.version("ilc_mj")
+    except md.PackageNotFoundError:
+        version = "unknown"
+    try:
+        top = Path(_git("rev-parse", "--show-toplevel")).resolve()
+        if top / "ilc_mj" != _PACKAGE:  # a checkout that holds ilc_mj installed, not ours
+            raise ValueError(top)
+        revision = _git("rev-parse", "HEAD")
+        dirty = bool(_git("status", "--porcelain", "--untracked-files=no"))
+    except (OSError, ValueError, subprocess.SubprocessError):
+        return {"version": version, "revision": None, "dirty": None}
+    return {"version": version, "revision": revision, "dirty": dirty}
+
+
+def file_digest(path: Path) -> str:
+    """Returns the sha256 of a file's bytes (hex)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _file_label(path: Path) -> str:
+    try:
+        return path.resolve().relative_to(tasks_dir().parent.resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
+def task_files(spec) -> dict[str, str]:
+    """Returns {file: sha256} of every file a task was read from: its layers
+    (``spec.layers``: the plant's defaults.toml, the task file; not the ``--set`` layer)
+    and the data files its references read (``samples``). Files are named as
+    ``spec.layers`` names them (relative to the catalogue's root when inside it)."""
+    out: dict[str, str] = {}
+    for label in spec.layers:
+        if label == OVERRIDE:
+            continue
+        path = next((p for p in (tasks_dir().parent / label, Path(label)) if p.is_file()), None)
+        if path is None:
+            raise IlcError(f"{spec.name}: task file {label} is gone")
+        out[label] = file_digest(path)
+    for table in (spec.reference, spec.open_loop):
+        for trajectory in table.values():
+            if isinstance(trajectory, references.Samples):
+                path = Path(trajectory.source.rsplit(":", 1)[0])
+                out[_file_label(path)] = file_digest(path)
+    return out
+
+
+def run_inputs(spec, controller: str, iterations: int, overrides: dict[str, Any] | None) -> str | None:
+    """Returns the sha256 (hex) of what a run of ``controller`` on ``spec`` follows from
+    besides the code: the task files' content (:func:`task_files`), the overrides, the
+    number of iterations and the law. None when ``spec`` was loaded with overrides that are
+    not given (``--set`` in its layers): then they are not known."""
+    if overrides is None and OVERRIDE in spec.layers:
+        return None
+    return _inputs_digest(task_files(spec), spec, controller, iterations, overrides)
+
+
+def _inputs_digest(files: dict[str, str], spec, controller: str, iterations: int, overrides) -> str:
+    data = {
+        "files": files,
+        "overrides": finite_json(dict(overrides or {})),
+        "iterations": int(iterations),
+        "controller": controller,
+        "law": spec.controllers[controller].law,
+    }
+    text = json.dumps(data, sort_keys=True, default=_json_default)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def provenance(spec, controller: str, iterations: int, overrides: dict[str, Any] | None = None) -> dict:
+    """Returns what a run records of how it was made: ``ilc_mj`` (version, git revision,
+    dirty: :func:`project_revision`), ``task_files`` ({file: sha256}), ``overrides`` (the
+    task keys and gains set on top; None when unknown), ``inputs`` (:func:`run_inputs`),
+    ``versions``, ``platform`` and ``seed`` (of the trial-varying conditions; None: the
+    trials draw no random numbers). The resolved gains and conditions are the run's own
+    fields."""
+    conditions = getattr(spec, "conditions", None)
+    known = overrides is not None or OVERRIDE not in spec.layers
+    files = task_files(spec)
+    return {
+        "ilc_mj": project_revision(),
+        "task_files": files,
+        "overrides": finite_json(dict(overrides or {})) if known else None,
+        "inputs": _inputs_digest(files, spec, controller, iterations, overrides) if known else None,
+        "versions": versions(),
+        "platform": platform.platform(),
+        "seed": getattr(conditions, "seed", None),
+    }

@@ -35,6 +35,7 @@ import difflib
 import numbers
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from dm_control.rl import control
@@ -47,7 +48,7 @@ from ilc_mj.env.tracking import TRUE_ERROR, TRUE_OUTPUT
 from ilc_mj.errors import ConfigError, IlcError
 from ilc_mj.run import metrics
 from ilc_mj.run.fast import PATHS, NonFinite, NotFast, check_finite, check_outputs, plan_fast
-from ilc_mj.run.results import Run
+from ilc_mj.run.results import Run, provenance
 
 #: the kinds of trial a policy may ask for (``next_trial_kind()``): an iteration, or an
 #: extra experiment its next update needs
@@ -349,12 +350,15 @@ def run_controller(
     plant_change: Callable | None = None,
     rollout=None,
     stop_diverging: bool = False,
+    overrides: dict[str, Any] | None = None,
 ) -> Run:
     """Runs the task's configured controller ``controller`` (a ``[controllers.*]`` name),
     recording the sensors the task's plant declares (:func:`ilc_mj.env.recorders.make_recorder`);
-    ``path``, ``rollout`` and ``stop_diverging`` as in :func:`run_trials`. ``plant_change(env)``, called after
-    the policy is made, changes the plant in a way the controller does not know (a sweep's
-    model-uncertainty sample, :mod:`ilc_mj.bench.sweep`)."""
+    ``path``, ``rollout`` and ``stop_diverging`` as in :func:`run_trials`. ``overrides``:
+    the task keys and gains ``spec`` was loaded with (``load_task(name, **overrides)``),
+    recorded in ``run.provenance`` (:func:`ilc_mj.run.results.provenance`).
+    ``plant_change(env)``, called after the policy is made, changes the plant in a way the
+    controller does not know (a sweep's model-uncertainty sample, :mod:`ilc_mj.bench.sweep`)."""
     ctrl = configured_controller(spec, controller)
     iterations = ctrl.iterations if iterations is None else iterations
     env = env if env is not None else make(spec)
@@ -380,4 +384,5 @@ def run_controller(
         stop_diverging=stop_diverging,
     )
     run.gains = dataclasses.asdict(ctrl.gains)
+    run.provenance = provenance(spec, controller, run.requested_iterations, overrides)
     return run
