@@ -292,3 +292,45 @@ def test_condition_option_is_set_conditions(tmp_path, capsys):
     assert main([*argv, "--condition", "noise.servo=0.1"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "conditions.noise.servo: unknown output 'servo'" in err
+
+
+_TASK_FILE = """
+plant = "srv02_rigid"
+title = "test: conditions declared in the task file"
+horizon_steps = 300
+tolerance_deg = 0.6
+[reference.servo_angle]
+type = "sine"
+amplitude = 1.0
+frequency = 0.125
+phase_deg = 90.0
+offset = -1.0
+[conditions]
+seed = 7
+noise.servo_angle = 0.002
+[conditions.initial_state]
+servo = 0.01
+distribution = "uniform"
+[conditions.plant]
+mass.bar = 0.1
+gain.servo_voltage = 0.05
+[controllers.pd]
+"""
+
+
+def test_conditions_table_in_a_task_file_and_overrides_over_it(tmp_path):
+    path = tmp_path / "noisy.toml"
+    path.write_text(_TASK_FILE)
+    spec = load_task(str(path))
+    c = spec.conditions
+    assert c.seed == 7 and c.noise["servo_angle"].std == 0.002 and c.noise["servo_angle"].bandwidth_hz == 0.0
+    assert c.initial_state.offsets == {"servo": 0.01} and c.initial_state.distribution == "uniform"
+    assert c.plant.mass == {"bar": 0.1} and c.plant.gain == {"servo_voltage": 0.05}
+    # an override reaches into the table; a table replaces the shorthand number as a whole
+    keys = {"conditions.noise.servo_angle.bandwidth_hz": 10.0}
+    assert "servo_angle" not in load_task(str(path), **keys).conditions.noise
+    table = load_task(str(path), **keys, **{"conditions.noise.servo_angle.std": 0.001}).conditions
+    assert table.noise["servo_angle"].bandwidth_hz == 10.0 and table.noise["servo_angle"].std == 0.001
+    assert table.seed == 7 and table.plant.mass == {"bar": 0.1}
+    off = load_task(str(path), **{"conditions.noise.servo_angle": 0.0, "conditions.plant.mass.bar": 0.0})
+    assert "servo_angle" not in off.conditions.noise and off.conditions.plant.mass == {}
