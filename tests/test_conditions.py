@@ -1,6 +1,7 @@
 """Trial-varying conditions (ilc_mj.env.conditions): seeded draws, both trial paths, what is
 recorded, and the loader's checks."""
 
+import functools
 import json
 
 import numpy as np
@@ -58,6 +59,12 @@ def _same_run(a, b) -> list[str]:
     return out + [k for k in a.signals if not np.array_equal(_bits(a.signals[k]), _bits(b.signals[k]))]
 
 
+@functools.cache
+def _nominal_input(task: str, controller: str) -> np.ndarray:
+    """Returns the last trial's input of the run without conditions."""
+    return run_controller(load_task(task, horizon_steps=HORIZON), controller, TRIALS, path="fast").u[-1]
+
+
 CASES = [("srv02_rigid/sine_realistic", c, name) for c in ("pd", "adaptive") for name in ARM] + [
     ("qdrone/x", "ilc", name) for name in DRONE
 ]
@@ -72,8 +79,9 @@ def test_fast_path_equals_the_dm_control_path_under_each_condition(task, control
     assert ref.status == fast.status == "complete", (name, ref.message, fast.message)
     assert fast.trial_path.startswith("fast:") and ref.trial_path == "dm_control", name
     assert _same_run(ref, fast) == [], name
-    nominal = run_controller(load_task(task, horizon_steps=HORIZON), controller, TRIALS, path="fast")
-    assert not np.array_equal(nominal.u[-1], fast.u[-1]), f"{name}: the condition changes nothing"
+    assert not np.array_equal(_nominal_input(task, controller), fast.u[-1]), (
+        f"{name}: the condition changes nothing"
+    )
     assert fast.conditions and fast.conditions == ref.conditions, name
 
 
