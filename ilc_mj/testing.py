@@ -11,7 +11,7 @@ import numpy as np
 from ilc_mj.config import load_task
 from ilc_mj.env.spec import TaskSpec
 from ilc_mj.run.results import Run
-from ilc_mj.run.runner import run_controller
+from ilc_mj.run.runner import configured_controller, run_controller
 
 
 def _spec(task: str | TaskSpec, **overrides) -> TaskSpec:
@@ -33,7 +33,7 @@ def assert_converges(
     ``within`` + 2, so that "stays converged" is checked). Returns the run.
     """
     spec = _spec(task, **overrides)
-    ctrl = spec.controllers[controller]
+    ctrl = configured_controller(spec, controller)
     expect = ctrl.expect
     if within is None:
         if expect is None:
@@ -58,11 +58,19 @@ def assert_converges(
 
 def assert_monotone(run: Run, iterations: int) -> None:
     """Fails unless max |e| decreases strictly from trial to trial over the first
-    ``iterations`` learning updates (trials 1 … iterations + 1), on every channel."""
+    ``iterations`` learning updates (trials 1 … iterations + 1), on every channel. Fails
+    too when there is nothing to check: ``iterations`` < 1, or a run with fewer than
+    ``iterations + 1`` trials."""
+    label = f"{run.task} · {run.controller}"
+    assert iterations >= 1, f"{label}: assert_monotone over {iterations} updates checks nothing"
+    assert run.iterations >= iterations + 1, (
+        f"{label}: {iterations} updates need {iterations + 1} trials; the run has {run.iterations}"
+        + (f" ({run.status}: {run.message})" if run.status != "complete" else "")
+    )
     max_e = run.max_error[: iterations + 1]
     worse = np.flatnonzero(np.any(np.diff(max_e, axis=0) >= 0, axis=1))
     assert worse.size == 0, (
-        f"{run.task} · {run.controller}: max|e| did not decrease from trial {worse[0] + 1} to "
+        f"{label}: max|e| did not decrease from trial {worse[0] + 1} to "
         f"{worse[0] + 2}: {max_e[worse[0]].tolist()} -> {max_e[worse[0] + 1].tolist()}"
     )
 

@@ -237,5 +237,5 @@ def test_a_failing_job_is_reported_not_raised(tmp_path):
     outcome = execute([broken, job], tmp_path, workers=1, figures=False)
     statuses = {j["controller"]: j for j in outcome.summary["jobs"]}
     assert statuses["missing"]["status"] == "failed"
-    assert "KeyError" in statuses["missing"]["message"]
+    assert "no controller 'missing'" in statuses["missing"]["message"]
     assert statuses["pd"]["status"] == "complete" and outcome.exit_code == 1
