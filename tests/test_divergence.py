@@ -208,7 +208,8 @@ def test_bench_summary_and_report_name_a_diverging_run(tmp_path):
     outcome = execute(jobs, tmp_path, workers=1, figures=False)
     (entry,) = outcome.summary["jobs"]
     assert entry["status"] == "diverging" and "stopped after trial 3" in entry["message"]
-    assert outcome.summary["counts"] == {"diverging": 1} and outcome.exit_code == 1
+    assert outcome.summary["counts"] == {"diverging": 1}
+    assert outcome.exit_code == 0  # a result of the controller, not a failure of the bench
     text = report.build(tmp_path, figures=False).read_text()
     assert "| diverging: diverging: max \\|e\\| of servo_angle grew" in text
     assert "## Not finished" not in text  # diverging is a finished result

@@ -203,11 +203,13 @@ class Outcome:
 
     @property
     def exit_code(self) -> int:
-        """Returns 0 if every job is complete, 130/143 if stopped by SIGINT/SIGTERM,
-        1 if a job diverged or failed."""
+        """Returns 0 if every job is complete or diverging, 130/143 if stopped by
+        SIGINT/SIGTERM, 1 if a job diverged or failed. A diverging job (its learning makes
+        the error grow: the catalogue's P-type on an angle) is a result the summary and the
+        report name, not a failure of the bench."""
         if self.interrupted_by is not None:
             return 128 + self.interrupted_by
-        return 0 if all(j["status"] == "complete" for j in self.summary["jobs"]) else 1
+        return 0 if all(j["status"] in ("complete", "diverging") for j in self.summary["jobs"]) else 1
 
 
 def _saved_entry(job_data: dict[str, Any], saved: dict[str, Any]) -> dict[str, Any]:
