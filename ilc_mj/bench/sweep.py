@@ -632,7 +632,11 @@ def _run_ray(sweep_data, chunks: Sequence[Sequence[Point]], address: str | None,
     ray = import_ray()
     started = False
     if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, RuntimeError, ValueError) as err:
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise IlcError(f"--address {address or '(local)'}: cannot start or reach Ray: {first}") from None
         started = True
     try:
         task = ray.remote(num_cpus=1)(run_points)
@@ -640,7 +644,12 @@ def _run_ray(sweep_data, chunks: Sequence[Sequence[Point]], address: str | None,
         try:
             while waiting:
                 ready, waiting = ray.wait(waiting, num_returns=1)
-                for index, result in ray.get(ready[0]):
+                try:
+                    results = ray.get(ready[0])
+                except ray.exceptions.RayError as err:  # the task itself died (not a run's failure)
+                    first = str(err).strip().splitlines()[0]
+                    raise IlcError(f"a Ray task of the sweep failed: {first}") from None
+                for index, result in results:
                     record(index, result)
         except BaseException:
             for ref in waiting:
