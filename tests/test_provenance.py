@@ -76,6 +76,16 @@ def test_every_run_records_what_made_it(tmp_path):
     assert Run.load(path).provenance == json.loads(json.dumps(prov))
 
 
+def test_the_run_so_far_carries_its_provenance_too():
+    # what ilc-mj run saves after every trial (an interrupted run keeps it)
+    spec = ilc_mj.load_task("srv02_rigid/sine", **TINY)
+    seen = []
+    final = run_controller(spec, "pd", 2, overrides=dict(TINY), on_trial=lambda r: seen.append(r))
+    assert [r.iterations for r in seen] == [1, 2]
+    assert all(r.provenance == final.provenance and r.gains == final.gains for r in seen)
+    assert final.provenance["inputs"] is not None
+
+
 def test_a_reference_data_file_is_hashed_with_the_task_files():
     spec = ilc_mj.load_task("srv02_rigid/measured")
     files = results.task_files(spec)

@@ -365,6 +365,12 @@ def run_controller(
     policy = make_policy(ctrl, env)
     if plant_change is not None:
         plant_change(env)
+    gains, made = dataclasses.asdict(ctrl.gains), provenance(spec, controller, iterations, overrides)
+
+    def labelled(run: Run) -> Run:  # the run so far (on_trial: a save after every trial) too
+        run.gains, run.provenance = gains, made
+        return run
+
     run = run_trials(
         env,
         policy,
@@ -377,12 +383,10 @@ def run_controller(
         outputs=spec.outputs,
         actuators=tuple(env.physics.named.data.ctrl.axes.row.names),
         angular=spec.angular,
-        on_trial=on_trial,
+        on_trial=None if on_trial is None else (lambda r: on_trial(labelled(r))),
         recorder=make_recorder(spec, env.physics),
         path=path,
         rollout=rollout,
         stop_diverging=stop_diverging,
     )
-    run.gains = dataclasses.asdict(ctrl.gains)
-    run.provenance = provenance(spec, controller, run.requested_iterations, overrides)
-    return run
+    return labelled(run)
