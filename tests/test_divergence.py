@@ -100,6 +100,13 @@ def test_the_cli_run_of_a_nan_control_saves_finite_trials_and_exits_1(tmp_path, 
     assert _all_finite(Run.load(saved))
 
 
+def test_a_bench_job_of_a_nan_control_is_diverged_with_finite_arrays(tmp_path):
+    jobs = plan([NAN_TASK], [NAN_CONTROLLER], 3, NAN_SETS)
+    (entry,) = execute(jobs, tmp_path, workers=1, figures=False).summary["jobs"]
+    assert entry["status"] == "diverged" and "control [nan] non-finite" in entry["message"], entry
+    assert _all_finite(Run.load(tmp_path / entry["file"]))
+
+
 def test_json_never_holds_nan(tmp_path):
     path = tmp_path / "x.json"
     write_json(

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import json
+import logging
 import multiprocessing
 import os
 import platform
@@ -67,6 +68,8 @@ def _init_worker(progress=None) -> None:
     # The parent decides when to stop (Ctrl-C reaches the whole process group).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    # MuJoCo's instability warning on stderr: a diverged job's status and message say it
+    logging.getLogger("absl").setLevel(logging.ERROR)
     global _PROGRESS
     _PROGRESS = progress
 
@@ -224,6 +227,7 @@ def _saved_entry(job_data: dict[str, Any], saved: dict[str, Any]) -> dict[str, A
         "file": f"{RUNS}/{stem}.json",
         "converged_at": saved.get("converged_at"),
         "wall_time_s": saved.get("wall_time_s"),
+        "inputs": (saved.get("provenance") or {}).get("inputs"),
     }
 
 
