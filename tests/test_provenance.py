@@ -283,3 +283,17 @@ def test_verify_of_a_damaged_run_cannot_check_it(bench_dir, tmp_path, capsys):
     npz.write_bytes(npz.read_bytes()[:100])
     assert main(["verify", str(out), "-q"]) == 1
     assert "cannot check" in capsys.readouterr().out
+
+
+def test_verify_refuses_a_sweep_and_skips_unfinished_jobs(bench_dir, tmp_path, capsys):
+    (tmp_path / "summary.json").write_text(json.dumps({"kind": "sweep", "jobs": []}))
+    assert main(["verify", str(tmp_path)]) == 2
+    assert "a sweep's results" in capsys.readouterr().err
+    out = tmp_path / "copy"
+    shutil.copytree(bench_dir, out)
+    summary = json.loads((out / "summary.json").read_text())
+    summary["jobs"][1]["status"] = "incomplete"
+    (out / "summary.json").write_text(json.dumps(summary))
+    assert main(["verify", str(out), "-q"]) == 0
+    text = capsys.readouterr().out
+    assert "skipped" in text and "1 of 1 finished runs bitwise identical, 1 not finished" in text, text

@@ -97,7 +97,11 @@ def _trial_path(saved: Run) -> str:
 
 def verify_entry(entry: dict[str, Any], directory: Path) -> Check:
     """Re-runs one summary entry of ``directory`` and compares it with its saved run."""
-    job = Job.from_dict(entry)
+    try:
+        job = Job.from_dict(entry)
+    except (TypeError, KeyError, ValueError) as err:
+        task, controller = str(entry.get("task", "?")), str(entry.get("controller", "?"))
+        return Check(task, controller, str(entry.get("stem", "?")), BROKEN, f"not a job entry: {err}")
     stem = entry.get("stem", job.stem)
     base = {"task": job.task, "controller": job.controller, "stem": stem}
     if entry.get("status") not in FINISHED:
@@ -123,8 +127,9 @@ def verify_entry(entry: dict[str, Any], directory: Path) -> Check:
             stop_diverging=job.stop_diverging,
             overrides=job.overrides,
         )
-    except IlcError as err:
-        return Check(**base, verdict=BROKEN, detail=f"cannot run it again: {err}", notes=tuple(notes))
+    except Exception as err:  # noqa: BLE001 - reported per run, as the bench reports a job
+        why = str(err) if isinstance(err, IlcError) else f"{type(err).__name__}: {err}"
+        return Check(**base, verdict=BROKEN, detail=f"cannot run it again: {why}", notes=tuple(notes))
     diff = differences(saved, new)
     return Check(**base, verdict=DIFFERS if diff else IDENTICAL, detail="; ".join(diff), notes=tuple(notes))
 
@@ -137,7 +142,10 @@ def verify(directory: Path, workers: int = 1, on_check: Callable[[Check], None] 
     """Verifies every job of a results directory (in summary order); ``workers`` > 1 runs
     them in that many processes. ``on_check`` is called after each (progress)."""
     directory = Path(directory)
-    entries = read_summary(directory)["jobs"]
+    summary = read_summary(directory)
+    if summary.get("kind") == "sweep":  # its runs sample the plant per member: not jobs
+        raise IlcError(f"{directory}: a sweep's results; verify re-runs those of bench, compare and score")
+    entries = summary["jobs"]
     checks: list[Check] = []
     for check in _checks(entries, directory, workers):
         checks.append(check)
