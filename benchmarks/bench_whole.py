@@ -76,6 +76,14 @@ def run_bench(out: Path, args, path: str) -> tuple[float, float]:
     return wall, cpu
 
 
+def startup_cpu() -> float:
+    """Returns the CPU seconds of one Python process importing what a bench process imports
+    (the CLI and its worker start from the same imports)."""
+    cpu = _children_cpu()
+    subprocess.run([sys.executable, "-c", "import ilc_mj.cli"], check=True)
+    return _children_cpu() - cpu
+
+
 def raw_seconds(directory: Path) -> dict[str, float]:
     """Returns each finished run's raw-physics CPU seconds, by stem."""
     out: dict[str, float] = {}
@@ -117,6 +125,10 @@ def main() -> int:
         print(f"{'raw physics (mj_step loop)':28s} {'':8s} {raw_total:8.1f} {1.0:10.2f}")
         ratio = cpu / raw_total
         print(f"{'bench (auto: fast path)':28s} {wall:8.1f} {cpu:8.1f} {ratio:10.2f}  (target ≤ {TARGET})")
+        processes = 1 + (summary.get("workers") or 1) * (len(summary["jobs"]) > 1)
+        start = processes * startup_cpu()
+        label = f"  of which start-up ({processes} × imports)"
+        print(f"{label:28s} {'':8s} {start:8.1f} {start / raw_total:10.2f}")
         if ref is not None:
             print(f"{'bench (dm_control path)':28s} {ref[0]:8.1f} {ref[1]:8.1f} {ref[1] / raw_total:10.2f}")
         print("\nlargest job wall time / its raw physics CPU:")

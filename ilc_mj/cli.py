@@ -270,9 +270,9 @@ def _cmd_run(args) -> int:
     signals: _Signals = args.signals
     saved: dict[str, Any] = {"trials": 0, "path": None}
 
-    def save(r) -> None:
+    def save(r, checkpoint: bool = False) -> None:
         with signals.deferred():  # the .npz and .json of one save pair up
-            saved["path"] = r.save(out)
+            saved["path"] = r.save(out, checkpoint=checkpoint)
             saved["trials"] = r.iterations
 
     bar = progress_bar(iterations, f"{spec.name} {args.controller}", args.quiet)
@@ -286,7 +286,7 @@ def _cmd_run(args) -> int:
         if r.iterations < r.requested_iterations and r.status == "complete":
             stopped = f"stopped after trial {r.iterations}"
             now = dataclasses.replace(now, status="interrupted", message=stopped)
-        save(now)
+        save(now, checkpoint=True)  # fast; the final save compresses
         bar.set_postfix_str(f"max|e| {_last_max(r)}", refresh=False)
         bar.update()
         if live is not None:
@@ -1042,7 +1042,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_sweep.add_argument(
         "--perturb",
         action="append",
-        metavar="NAME=P%%",
+        metavar="NAME=P%",
         help="scale a plant parameter by U(1 ± P) per sample (mass=10%%; names per plant: mass, "
         "inertia, gain, damping)",
     )

@@ -23,10 +23,10 @@ Backends: ``local`` (the default, no server) runs feed-forward controllers in ba
 this process, one multithreaded rollout call per trial across a batch
 (:mod:`ilc_mj.run.batch`, ``--workers`` MuJoCo threads), and feedback controllers one
 point per process (``--workers`` processes). ``ray`` (optional extra ``ilc_mj[ray]``,
-imported only here) sends each batch to a Ray task of one CPU on the cluster at
-``--address`` (default: a local Ray instance started for the sweep) and saves what comes
-back. Every point is the same run whatever the backend and batch (bitwise): the table is
-the same.
+imported only here) sends each batch (a feedback controller's: each point) to a Ray task
+of one CPU on the cluster at ``--address`` (default: a local Ray instance started for the
+sweep) and saves what comes back. Every point is the same run whatever the backend and
+batch (bitwise): the table is the same.
 """
 
 from __future__ import annotations
@@ -555,7 +555,9 @@ def execute_sweep(
         if on_done is not None:
             on_done(entry, done, len(pending))
 
-    chunks = [pending[i : i + batch] for i in range(0, len(pending), batch)]
+    lockstep = feedforward(spec, sweep.controller)
+    size = batch if lockstep else 1  # a feedback law gains nothing from a batch: one run per task
+    chunks = [pending[i : i + size] for i in range(0, len(pending), size)]
     sweep_data = sweep.to_dict()
     start = time.perf_counter()
     interrupted = False
@@ -564,7 +566,7 @@ def execute_sweep(
             pass
         elif backend == "ray":
             _run_ray(sweep_data, chunks, address, record)
-        elif feedforward(spec, sweep.controller):
+        elif lockstep:
             for chunk in chunks:
                 run_points(sweep_data, [p.to_dict() for p in chunk], threads=n_workers, on_run=record)
                 if any(entries[p.stem]["status"] == "incomplete" for p in chunk):
