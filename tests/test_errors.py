@@ -370,16 +370,22 @@ def test_run_saves_each_trial_as_it_finishes(tmp_path, capsys, monkeypatch):
     saves = []
     original = Run.save
 
-    def save(run, directory, stem=None):
-        saves.append((run.iterations, run.status))
-        return original(run, directory, stem)
+    def save(run, directory, stem=None, checkpoint=False):
+        saves.append((run.iterations, run.status, checkpoint))
+        return original(run, directory, stem, checkpoint)
 
     monkeypatch.setattr(Run, "save", save)
     code, out, _ = run_cli(
         capsys, "run", TASK, "-c", "pd", "--set", "horizon_steps=100", "-k", "3", "--out", tmp_path
     )
     assert code == 0, out
-    assert saves == [(1, "interrupted"), (2, "interrupted"), (3, "complete"), (3, "complete")]
+    # a checkpoint after every trial (uncompressed, no fsync), then the run compressed
+    assert saves == [
+        (1, "interrupted", True),
+        (2, "interrupted", True),
+        (3, "complete", True),
+        (3, "complete", False),
+    ]
     run = Run.load(tmp_path / f"{STEM}.json")
     assert run.iterations == 3 and run.status == "complete" and run.gains["gamma"] == 0.8
 
@@ -401,7 +407,7 @@ def test_interrupt_right_after_the_last_trial_keeps_every_trial(tmp_path, capsys
 
 
 def test_save_failure_keeps_the_trials_saved_before(tmp_path, capsys, monkeypatch):
-    original = np.savez_compressed
+    original = np.savez  # the checkpoints' writer
     calls = []
 
     def disk_full(file, **arrays):
@@ -411,7 +417,7 @@ def test_save_failure_keeps_the_trials_saved_before(tmp_path, capsys, monkeypatc
             raise OSError(28, "No space left on device", str(tmp_path / f"{STEM}.npz"))
         return original(file, **arrays)
 
-    monkeypatch.setattr(np, "savez_compressed", disk_full)
+    monkeypatch.setattr(np, "savez", disk_full)
     code, _, err = run_cli(
         capsys, "run", TASK, "-c", "pd", "--set", "horizon_steps=100", "-k", "3", "--out", tmp_path
     )
