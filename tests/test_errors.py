@@ -16,6 +16,7 @@ import pytest
 
 import ilc_mj
 from ilc_mj import cli, testing
+from ilc_mj.bench import execute as execute_module
 from ilc_mj.config import load_task
 from ilc_mj.errors import ConfigError, IlcError
 from ilc_mj.run.results import Run
@@ -525,3 +526,50 @@ def test_signal_while_writing_the_report_keeps_the_runs(tmp_path, capsys, monkey
     one_line(err, f"interrupted by {signal.Signals(signum).name} while writing the report", "ilc-mj report")
     assert json.loads((out / "summary.json").read_text())["counts"] == {"complete": 1}
     assert Run.load(out / "runs" / f"{STEM}.json").iterations == 1
+
+
+def _disk_full(path):
+    def fail(*args, **kwargs):
+        raise OSError(28, "No space left on device", str(path))
+
+    return fail
+
+
+def test_bench_summary_write_failure_is_one_line_exit_1_runs_kept(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "b"
+    original = execute_module.write_summary
+    calls = []
+
+    def full_at_the_end(directory, summary, entries):
+        calls.append(1)
+        if len(calls) > 2:  # the final summary (the job has finished: its run is on disk)
+            _disk_full(out / "summary.json")()
+        original(directory, summary, entries)
+
+    monkeypatch.setattr(execute_module, "write_summary", full_at_the_end)
+    code, _, err = run_cli(capsys, "bench", *BENCH, "--out", out)
+    assert code == 1
+    one_line(err, "No space left on device", "summary.json")
+    assert Run.load(out / "runs" / f"{STEM}.json").iterations == 1
+    assert not list(out.rglob("*.tmp"))
+
+
+def test_compare_recording_write_failure_is_one_line_exit_1(tmp_path, capsys, monkeypatch):
+    out, rrd = tmp_path / "c", tmp_path / "c.rrd"
+    monkeypatch.setattr(cli, "write_recording", _disk_full(rrd))
+    argv = ["compare", TASK, "-c", "pd", "--set", "horizon_steps=100", "-k", "1", "-j", "1", "-q"]
+    code, _, err = run_cli(capsys, *argv, "--out", out, "--rrd", rrd)
+    assert code == 1
+    one_line(err, "No space left on device", "c.rrd")
+    assert Run.load(out / "runs" / f"{STEM}.json").iterations == 1
+
+
+def test_run_recording_write_failure_keeps_the_run(tmp_path, capsys, monkeypatch):
+    rrd = tmp_path / "r.rrd"
+    monkeypatch.setattr(cli.LiveRun, "close", _disk_full(rrd))
+    argv = ["run", TASK, "-c", "pd", "--set", "horizon_steps=100", "-k", "2", "--out", tmp_path / "o"]
+    code, _, err = run_cli(capsys, *argv, "--rrd", rrd)
+    assert code == 1
+    one_line(err, "No space left on device", "r.rrd")
+    run = Run.load(tmp_path / "o" / f"{STEM}.json")
+    assert run.iterations == 2 and run.status == "complete"
