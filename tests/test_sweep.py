@@ -283,3 +283,12 @@ def test_the_ray_backend_gives_the_local_backends_table(tmp_path):
     assert out.exit_code == 0
     assert _table(tmp_path / "ray") == _table(tmp_path / "local")
     assert all(r["status"] == "complete" for r in _table(tmp_path / "ray"))
+
+
+def test_a_point_whose_error_grows_is_finished_saved_and_mapped(tmp_path):
+    sweep = sw.Sweep(TASK, "pd", iterations=4, sets=SETS, grid=(("gamma", (0.8, 3.0)),))
+    out = sw.execute_sweep(sweep, tmp_path, workers=1)
+    statuses = [r["status"] for r in sw.table(out.summary)]
+    assert statuses == ["complete", "diverging"] and out.exit_code == 0
+    assert (tmp_path / RUNS / "srv02_rigid_sine__pd__g0001.npz").is_file()
+    assert "diverging (the error grows): 1" in "\n".join(sw.report_lines(out.summary, tmp_path))

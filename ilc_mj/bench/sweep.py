@@ -72,6 +72,8 @@ from ilc_mj.run.batch import Member, feedforward, run_batch
 from ilc_mj.run.results import Run, run_stem
 
 BACKENDS = ("local", "ray")
+#: statuses whose last trial is a tracking result (a diverged run's trials end at the failure)
+_WITH_FINAL = ("complete", "diverging")
 #: points per batch (a Ray task; a lockstep batch of the local backend): a batch is saved
 #: when it ends, so it is also what --resume may have to redo
 DEFAULT_BATCH = 16
@@ -435,7 +437,7 @@ def _entry(sweep: Sweep, point: Point, run: Run | str | None, nominal: dict[str,
         return {**entry, "status": "incomplete", "message": "not run yet"}
     if isinstance(run, str):
         return {**entry, "status": "failed", "message": run}
-    status = {"complete": "complete", "diverged": "diverged"}.get(run.status, "incomplete")
+    status = run.status if run.status in FINISHED else "incomplete"  # complete, diverged, diverging
     entry.update(
         {
             "status": status,
@@ -683,14 +685,22 @@ def table(summary: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def _final(e: dict[str, Any]) -> float:
-    """Returns a point's final max |e| (display units, worst channel), NaN when none."""
-    values = e.get("final_max_abs_error_display")
-    return float(max(values)) if values and e["status"] == "complete" else math.nan
+    """Returns a point's final max |e|, worst channel, NaN when it has none: in the display
+    unit when its outputs share one (° or m), else over the tolerance (the drone's m and
+    rad: one number per point either way)."""
+    if e["status"] not in _WITH_FINAL or not e.get("final_max_abs_error"):
+        return math.nan
+    angular = e.get("angular") or []
+    if angular and len(set(angular)) > 1:
+        return float(max(e["final_max_abs_error"])) / float(e["tolerance"])
+    return float(max(e["final_max_abs_error_display"]))
 
 
 def _unit(summary: dict[str, Any]) -> str:
     angular = next((e.get("angular") for e in summary["jobs"] if e.get("angular")), [])
-    return "°" if angular and all(angular) else "m" if angular and not any(angular) else "display units"
+    if not angular:
+        return ""
+    return "°" if all(angular) else "m" if not any(angular) else "× tolerance"
 
 
 def _figure(width: float, height: float) -> Figure:
@@ -744,7 +754,7 @@ def write_figures(summary: dict[str, Any], directory: Path) -> list[Path]:
     ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
     fig.subplots_adjust(bottom=0.16, wspace=0.3)
     k = max([e.get("finished_iterations") or 0 for e in jobs] + [1])
-    conv = [e.get("converged_at") for e in jobs if e["status"] == "complete"]
+    conv = [e.get("converged_at") for e in jobs if e["status"] in _WITH_FINAL]
     counts = [sum(c == i for c in conv) for i in range(1, k + 1)] + [sum(c is None for c in conv)]
     ax1.bar([str(i) for i in range(1, k + 1)] + ["no"], counts)
     ax1.set_xlabel("converged at")
@@ -789,6 +799,7 @@ def report_lines(summary: dict[str, Any], directory: Path, figures: bool = True)
         "",
         f"Converged: {sum(e.get('converged_at') is not None for e in jobs)} of {len(jobs)} "
         f"({fraction_converged(summary):.0%}); diverged: {sum(e['status'] == 'diverged' for e in jobs)}; "
+        f"diverging (the error grows): {sum(e['status'] == 'diverging' for e in jobs)}; "
         f"failed: {sum(e['status'] == 'failed' for e in jobs)}.",
     ]
     if figures:
