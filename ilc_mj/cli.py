@@ -460,7 +460,10 @@ def _cmd_bench(args) -> int:
             raise IlcError(f"--resume takes its jobs from the results directory; drop --{clash[0]}")
         directory = Path(args.resume)
         summary = read_summary(directory)
-        jobs = [Job.from_dict(e) for e in summary["jobs"]]
+        try:
+            jobs = [Job.from_dict(e) for e in summary["jobs"]]
+        except (TypeError, ValueError) as err:  # an entry without what a job needs
+            raise IlcError(f"{directory / SUMMARY}: a job entry is damaged: {err}") from None
         options = summary.get("options", {})
         kind = summary.get("kind", "bench")  # a compare resumed stays a compare
         check_directory(directory, "--resume")

@@ -573,3 +573,26 @@ def test_run_recording_write_failure_keeps_the_run(tmp_path, capsys, monkeypatch
     one_line(err, "No space left on device", "r.rrd")
     run = Run.load(tmp_path / "o" / f"{STEM}.json")
     assert run.iterations == 2 and run.status == "complete"
+
+
+@pytest.mark.parametrize(
+    "text, message, commands",
+    [
+        ("nope", "cannot read", ("bench", "report")),
+        ("[1]", "no 'jobs' list", ("bench", "report")),
+        ('{"jobs": [{"task": 1}]}', "jobs[0]: damaged entry", ("bench", "report")),
+        # what a report needs is there; what a resumed job needs (its law, horizon …) is not
+        (
+            '{"jobs": [{"task": "t", "controller": "c", "stem": "s", "status": "incomplete"}]}',
+            "job entry",
+            ("bench",),
+        ),
+    ],
+)
+def test_damaged_summary_is_one_line_exit_2(tmp_path, capsys, text, message, commands):
+    (tmp_path / "summary.json").write_text(text)
+    for command in commands:
+        argv = ["bench", "--resume", tmp_path] if command == "bench" else ["report", tmp_path]
+        code, _, err = run_cli(capsys, *argv)
+        assert code == 2, (argv, err)
+        one_line(err, "summary.json", message)

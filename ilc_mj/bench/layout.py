@@ -52,6 +52,9 @@ def new_run_id(root: Path) -> Path:
     return path
 
 
+_ENTRY_KEYS = ("task", "controller", "stem", "status")  # every summary entry has them
+
+
 def read_summary(directory: Path) -> dict[str, Any]:
     """Reads ``directory/summary.json``; a missing or broken one is an IlcError."""
     path = Path(directory) / SUMMARY
@@ -61,10 +64,16 @@ def read_summary(directory: Path) -> dict[str, Any]:
         )
     try:
         data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
+    except (OSError, ValueError) as err:  # ValueError: JSON, or bytes that are not UTF-8
         raise IlcError(f"{path}: cannot read: {err}") from None
     if not isinstance(data, dict) or not isinstance(data.get("jobs"), list):
         raise IlcError(f"{path}: not a bench summary (no 'jobs' list)")
+    for k, entry in enumerate(data["jobs"]):  # what every reader of an entry relies on
+        bad = [
+            key for key in _ENTRY_KEYS if not isinstance(entry, dict) or not isinstance(entry.get(key), str)
+        ]
+        if bad:
+            raise IlcError(f"{path}: jobs[{k}]: damaged entry (no string {bad[0]!r}): {str(entry)[:80]}")
     return data
 
 
