@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 
 from ilc_mj.bench import matrix as mx
+from ilc_mj.bench.execute import execute
 from ilc_mj.bench.layout import FINISHED
+from ilc_mj.bench.plan import plan
+from ilc_mj.bench.report import build
 from ilc_mj.cli import format_matrix, main
 from ilc_mj.config import (
     NO_CONDITIONS,
@@ -119,19 +122,28 @@ def test_format_matrix_splits_columns_to_the_width_and_never_cuts_a_header():
     assert max(map(len, block)) <= 80 and block[0] == "converged at:"
 
 
-def test_bench_report_has_a_robustness_section_from_the_default_conditions(tmp_path, capsys):
-    out = tmp_path / "b"
-    args = ["bench", "--tasks", "srv02_rigid/sine", "--controllers", "pd", "--robustness", *TINY]
-    code = main([*args, "--out", str(out), "--quiet"])  # 1: a run may diverge in 3 short trials
-    assert code in (0, 1), capsys.readouterr().err
-    summary = json.loads((out / "summary.json").read_text())
-    assert all(j["status"] in FINISHED for j in summary["jobs"]), summary["counts"]
+def test_the_bench_robustness_jobs_are_the_default_conditions_of_the_selection():
+    jobs = mx.robustness_jobs(["srv02_rigid/sine"], ["pd", "qpd"], 2, {"horizon_steps": 200})
     defaults = robustness_plan("srv02_rigid")["conditions"]
-    assert sorted(j["condition"] for j in summary["jobs"]) == sorted(["", *defaults])
-    report = (out / "report.md").read_text()
-    robust = report.split("## Robustness", 1)[1]
-    for cond in ("none", *defaults):
+    assert sorted((j.controller, j.condition) for j in jobs) == sorted(
+        (c, cond) for c in ("pd", "qpd") for cond in defaults
+    )
+    assert all(j.iterations == 2 and j.horizon_steps == 200 for j in jobs)
+    assert {j.stem for j in jobs} >= {f"srv02_rigid_sine__pd@{cond}" for cond in defaults}
+    assert mx.robustness_jobs(["qdrone/*"], ["nothing*"]) == []
+
+
+def test_bench_report_has_a_robustness_section_from_the_default_conditions(tmp_path):
+    sets = {"horizon_steps": 200}
+    jobs = plan(["srv02_rigid/sine"], ["pd"], 2, sets) + mx.robustness_jobs(
+        ["srv02_rigid/sine"], ["pd"], 2, sets
+    )
+    outcome = execute(jobs, tmp_path, workers=1, kind="bench", figures=False)
+    assert all(j["status"] in FINISHED for j in outcome.summary["jobs"]), outcome.summary["counts"]
+    report = build(tmp_path, figures=False).read_text()
+    head, robust = report.split("## Robustness", 1)
+    for cond in ("none", *robustness_plan("srv02_rigid")["conditions"]):
         assert f"srv02_rigid/sine [{cond}]" in robust, cond
-    head = report.split("## Robustness", 1)[0]
     assert "[noise]" not in head, "condition runs stay out of the thesis tables"
-    assert (out / mx.HEATMAPS / "error_floor.png").is_file()
+    m = json.loads((tmp_path / mx.MATRIX_JSON).read_text())
+    assert m["title"] == "Robustness" and m["columns"] == ["pd"] and len(m["rows"]) == len(jobs)
