@@ -147,7 +147,7 @@ def format_iteration_table(run, width: int | None = None) -> str:
     if extra:  # probe trials of a law that measures what a model would give (model_free)
         lines.append(f"{run.iterations} iterations + {extra} extra experiments (probe trials)")
     if run.status == "diverging":  # the learning makes the error grow (ilc_mj.run.metrics)
-        lines.append(run.message)
+        lines.append(f"diverging: {run.message}")
     lines.append("* converged and stays so; < within tolerance")
     return "\n".join(lines)
 
@@ -464,6 +464,8 @@ def _cmd_bench(args) -> int:
             jobs = [Job.from_dict(e) for e in summary["jobs"]]
         except (TypeError, ValueError) as err:  # an entry without what a job needs
             raise IlcError(f"{directory / SUMMARY}: a job entry is damaged: {err}") from None
+        if args.stop_diverging:  # for the jobs still to run
+            jobs = [dataclasses.replace(j, stop_diverging=True) for j in jobs]
         options = summary.get("options", {})
         kind = summary.get("kind", "bench")  # a compare resumed stays a compare
         check_directory(directory, "--resume")

@@ -158,7 +158,7 @@ def test_a_learning_run_whose_error_grows_is_diverging():
     scale = run.display_scale()[0]
     assert run.status == "diverging", run.message
     assert run.iterations == 6 and run.converged_at is None
-    assert run.message.startswith("diverging: max |e| of servo_angle grew from 16.7° in trial 1 to ")
+    assert run.message.startswith("max |e| of servo_angle grew from 16.7° in trial 1 to ")
     assert run.max_error[-1, 0] * scale > 100.0
 
 
@@ -218,7 +218,7 @@ def test_bench_summary_and_report_name_a_diverging_run(tmp_path):
     assert outcome.summary["counts"] == {"diverging": 1}
     assert outcome.exit_code == 0  # a result of the controller, not a failure of the bench
     text = report.build(tmp_path, figures=False).read_text()
-    assert "| diverging: diverging: max \\|e\\| of servo_angle grew" in text
+    assert "| diverging: max \\|e\\| of servo_angle grew" in text
     assert "## Not finished" not in text  # diverging is a finished result
 
 

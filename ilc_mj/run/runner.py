@@ -317,12 +317,12 @@ def diverging_message(
     a, b = (max_error[why.first - 1, c] * scale, max_error[why.last - 1, c] * scale)
     if why.rule == "growth":
         return (
-            f"diverging: max |e| of {name} grew from {a:.3g}{unit} in trial 1 to {b:.3g}{unit} in "
+            f"max |e| of {name} grew from {a:.3g}{unit} in trial 1 to {b:.3g}{unit} in "
             f"trial {why.last} (above {metrics.GROWTH_FACTOR:g} × trial 1's in the last "
             f"{metrics.GROWTH_TRIALS} trials)"
         )
     return (
-        f"diverging: max |e| of {name} rose in each of trials {why.first + 1}–{why.last} "
+        f"max |e| of {name} rose in each of trials {why.first + 1}–{why.last} "
         f"({a:.3g}{unit} → {b:.3g}{unit}) with the input at its limit"
     )
 
