@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import ilc_mj
-from ilc_mj.bench import report
+from ilc_mj.bench import report, score
 from ilc_mj.bench.execute import execute
 from ilc_mj.bench.plan import plan
 from ilc_mj.cli import main
@@ -234,3 +234,9 @@ def test_report_expect_cell_follows_the_run_status():
         cell = report._expect_cell(entry, diverged)
         assert cell == f"**no** (≤ 2; {status})", cell
     assert report._expect_cell({**entry, "status": "complete"}, run) == "yes (≤ 2)"
+
+
+def test_a_scorecard_counts_a_diverging_run_as_not_converged():
+    row = {"controller": "p", "law": "p", "scored": True, "baseline": False, "converged_at": None}
+    (totals,) = score._totals([{**row, "status": "diverging"}, {**row, "status": "complete"}])
+    assert (totals["tasks"], totals["not_converged"], totals["diverged"], totals["failed"]) == (2, 2, 0, 0)

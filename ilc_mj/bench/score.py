@@ -256,7 +256,10 @@ def _totals(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 "tasks": len(group),
                 "converged": len(conv),
                 "mean_converged_at": round(sum(conv) / len(conv), 3) if conv else None,
-                "not_converged": sum(r["converged_at"] is None and r["status"] == "complete" for r in group),
+                # a diverging run (its learning makes the error grow) finished and did not converge
+                "not_converged": sum(
+                    r["converged_at"] is None and r["status"] in ("complete", "diverging") for r in group
+                ),
                 "diverged": sum(r["status"] == "diverged" for r in group),
                 "failed": sum(r["status"] not in FINISHED for r in group),
             }
