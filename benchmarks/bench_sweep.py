@@ -16,7 +16,8 @@ Measured, each once, on this machine (``uptime``'s load is printed before and af
 * ``sweep``: the whole ``ilc-mj sweep`` (:func:`~ilc_mj.bench.sweep.execute_sweep`: plan,
   batches of 16, each run's .npz + .json, summary, figures) with 1 and 2 workers, and with
   the Ray backend on a local Ray instance of 2 CPUs (first run: the workers start and
-  import ilc_mj; second run: warm workers).
+  import ilc_mj; second run: warm workers; its CPU column is this process's only, the
+  driver's).
 
 Targets (issue 12), as same-run ratios: the 1-worker sweep within 1.5× of the raw trials,
 and ≥ 1.7× faster on 2 cores than on 1. On a machine shared with other work the wall
@@ -83,6 +84,10 @@ def main() -> int:
     parser.add_argument("--perturb", action="append", default=None, help="NAME=P%% (default mass=10%%)")
     parser.add_argument("--horizon", type=int, help="control steps per trial (default: the task's)")
     parser.add_argument("--no-ray", action="store_true", help="skip the Ray backend")
+    parser.add_argument(
+        "--repeat", type=int, default=1, help="batched runs: best of R, 1 and 2 threads interleaved"
+    )
+    parser.add_argument("--batched-only", action="store_true", help="only the batched runs and raw")
     args = parser.parse_args()
     sets = {"horizon_steps": args.horizon} if args.horizon else {}
     sweep = sw.Sweep(
@@ -101,15 +106,22 @@ def main() -> int:
     print(f"load before: {_load()} ({os.cpu_count()} cores)")
     sw.run_points(data, pts[:1], threads=1)  # warm-up: imports, the first model
     rows: list[tuple[str, float, float]] = []
-    results, wall, cpu = _timed(lambda: sw.run_points(data, pts, threads=1))
+    best: dict[int, tuple[float, float]] = {}
+    for _ in range(args.repeat):  # interleaved: a busy neighbour slows both alike
+        for threads in (1, 2):
+            results, w, c = _timed(lambda t=threads: sw.run_points(data, pts, threads=t))
+            if threads not in best or w < best[threads][0]:
+                best[threads] = (w, c)
     runs = [r for _, r in results]
     assert all(isinstance(r, Run) and r.status == "complete" for r in runs), "a run did not complete"
+    (wall, cpu), (wall2, cpu2) = best[1], best[2]
     rows.append(("batched, 1 thread", wall, cpu))
-    _, wall2, cpu2 = _timed(lambda: sw.run_points(data, pts, threads=2))
     rows.append(("batched, 2 threads", wall2, cpu2))
     raw_loop, raw_c = raw_seconds(sweep, points, runs)
     with tempfile.TemporaryDirectory() as tmp:
-        for workers in (1, 2):
+        if args.batched_only:
+            args.no_ray = True
+        for workers in (1, 2) if not args.batched_only else ():
             _, w, c = _timed(lambda w=workers: sw.execute_sweep(sweep, Path(tmp) / f"local{w}", workers=w))
             rows.append((f"sweep, local, {workers} worker{'s' * (workers > 1)}", w, c))
         if not args.no_ray:
@@ -136,6 +148,8 @@ def main() -> int:
         f"\n1 → 2 threads (batched): {wall / wall2:.2f}× faster (target ≥ 1.7); "
         f"1 thread: CPU {cpu / raw_loop:.2f}× the raw loop, {cpu / raw_c:.2f}× raw C (target ≤ 1.5)"
     )
+    if args.batched_only:
+        return 0
     s1, s2 = one["sweep, local, 1 worker"], one["sweep, local, 2 workers"]
     print(
         f"whole sweep, 1 → 2 workers: {s1 / s2:.2f}× faster; 1 worker: wall {s1 / raw_loop:.2f}× the raw loop"
