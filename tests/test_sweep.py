@@ -292,3 +292,17 @@ def test_a_point_whose_error_grows_is_finished_saved_and_mapped(tmp_path):
     assert statuses == ["complete", "diverging"] and out.exit_code == 0
     assert (tmp_path / RUNS / "srv02_rigid_sine__pd__g0001.npz").is_file()
     assert "diverging (the error grows): 1" in "\n".join(sw.report_lines(out.summary, tmp_path))
+
+
+def test_what_on_run_raises_reaches_the_caller_after_every_member_ended():
+    ended = []
+
+    def save(i, run):
+        ended.append(i)
+        if i == 0:
+            raise OSError("disk full")
+
+    spec = short()
+    with pytest.raises(OSError, match="disk full"):
+        run_batch([Member(spec, "pd", 2), Member(spec, "pd", 2)], on_run=save)
+    assert sorted(ended) == [0, 1]

@@ -243,7 +243,8 @@ def run_batch(
     member's :class:`~ilc_mj.run.results.Run` or the exception its run raised.
 
     ``threads``: MuJoCo threads of the batched rollout call (1: the calling thread).
-    ``on_run(index, result)`` is called from the member's thread as each one ends.
+    ``on_run(index, result)`` is called from the member's thread as each one ends; what it
+    raises is raised here once every member has ended.
     Ctrl-C stops every member at its next trial (their runs say ``interrupted``).
     ``lockstep``: the :class:`LockstepRollout` to play the trials with (its ``calls`` and
     ``rolls`` count them; ``threads`` is then its own), default a new one."""
@@ -251,6 +252,7 @@ def run_batch(
     if lockstep is None:
         lockstep = LockstepRollout(nthread=threads if threads > 1 else 0)
     results: list[Run | BaseException | None] = [None] * len(members)
+    failures: list[BaseException] = []  # what on_run raised (saving a run, say)
 
     def work(i: int, member: Member) -> None:
         try:
@@ -267,7 +269,10 @@ def run_batch(
         finally:
             lockstep.leave()
         if on_run is not None:
-            on_run(i, results[i])
+            try:
+                on_run(i, results[i])
+            except BaseException as err:  # noqa: BLE001 - raised in the caller's thread
+                failures.append(err)
 
     workers = [threading.Thread(target=work, args=(i, m), daemon=True) for i, m in enumerate(members)]
     for _ in workers:
@@ -285,4 +290,6 @@ def run_batch(
     finally:
         if own:
             lockstep.close()
+    if failures:
+        raise failures[0]
     return results  # type: ignore[return-value]
