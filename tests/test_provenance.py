@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import ilc_mj
+from ilc_mj.bench import report
 from ilc_mj.bench import verify as verification
 from ilc_mj.bench.execute import execute
 from ilc_mj.bench.layout import LOCK, DirectoryLock
@@ -144,6 +145,9 @@ def test_the_summary_records_the_revision_and_each_runs_inputs(tmp_path):
     (entry,) = summary["jobs"]
     saved = json.loads((tmp_path / "runs" / f"{entry['stem']}.json").read_text())
     assert entry["inputs"] == saved["provenance"]["inputs"] and outcome.exit_code == 0
+    head = _git_head()
+    text = report.build(tmp_path, figures=False).read_text()
+    assert (f"revision {head[:12]}" if head else "no git revision") in text
 
 
 # --- --resume: changed inputs and the lock -------------------------------------------------

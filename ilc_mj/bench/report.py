@@ -298,6 +298,16 @@ def _header(summary: dict[str, Any], directory: Path) -> list[str]:
     versions = summary.get("versions", {})
     if versions:
         lines.append("- " + ", ".join(f"{k} {v}" for k, v in versions.items()))
+    made = summary.get("provenance", {})
+    if made.get("ilc_mj"):  # which code made it (each run's JSON: its task files' sha256 too)
+        project = made["ilc_mj"]
+        revision = project.get("revision")
+        lines.append(
+            f"- ilc_mj {project.get('version', '?')}, "
+            + (f"revision {revision[:12]}" if revision else "no git revision")
+            + (" with local changes" if project.get("dirty") else "")
+            + (f", on {made['platform']}" if made.get("platform") else "")
+        )
     lines += [
         "",
         "Thesis columns come from each controller's `[thesis]` table in its task "
