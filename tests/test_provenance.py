@@ -301,3 +301,11 @@ def test_verify_refuses_a_sweep_and_skips_unfinished_jobs(bench_dir, tmp_path, c
     assert main(["verify", str(out), "-q"]) == 0
     text = capsys.readouterr().out
     assert "skipped" in text and "1 of 1 finished runs bitwise identical, 1 not finished" in text, text
+
+
+def test_a_task_file_removed_after_loading_does_not_stop_the_run(tmp_path):
+    path = _mine(tmp_path)
+    spec = ilc_mj.load_task(path, **TINY)
+    path.unlink()
+    run = run_controller(spec, "pd", 1, overrides=dict(TINY))
+    assert run.status == "complete" and run.provenance["task_files"][str(path)] is None

@@ -369,6 +369,11 @@ _PACKAGE = Path(__file__).resolve().parents[1]  # the ilc_mj package directory
 
 def versions() -> dict[str, str]:
     """Returns the versions of Python and of the distributions results depend on."""
+    return dict(_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _versions() -> dict[str, str]:  # read once per process (a metadata scan of sys.path)
     out = {"python": platform.python_version()}
     for dist in VERSIONED:
         with contextlib.suppress(md.PackageNotFoundError):
@@ -416,24 +421,23 @@ def _file_label(path: Path) -> str:
         return str(path)
 
 
-def task_files(spec) -> dict[str, str]:
+def task_files(spec) -> dict[str, str | None]:
     """Returns {file: sha256} of every file a task was read from: its layers
     (``spec.layers``: the plant's defaults.toml, the task file; not the ``--set`` layer)
     and the data files its references read (``samples``). Files are named as
-    ``spec.layers`` names them (relative to the catalogue's root when inside it)."""
-    out: dict[str, str] = {}
+    ``spec.layers`` names them (relative to the catalogue's root when inside it); one
+    removed since the task was loaded is None."""
+    out: dict[str, str | None] = {}
     for label in spec.layers:
         if label == OVERRIDE:
             continue
         path = next((p for p in (tasks_dir().parent / label, Path(label)) if p.is_file()), None)
-        if path is None:
-            raise IlcError(f"{spec.name}: task file {label} is gone")
-        out[label] = file_digest(path)
+        out[label] = None if path is None else file_digest(path)
     for table in (spec.reference, spec.open_loop):
         for trajectory in table.values():
             if isinstance(trajectory, references.Samples):
                 path = Path(trajectory.source.rsplit(":", 1)[0])
-                out[_file_label(path)] = file_digest(path)
+                out[_file_label(path)] = file_digest(path) if path.is_file() else None
     return out
 
 
@@ -447,7 +451,7 @@ def run_inputs(spec, controller: str, iterations: int, overrides: dict[str, Any]
     return _inputs_digest(task_files(spec), spec, controller, iterations, overrides)
 
 
-def _inputs_digest(files: dict[str, str], spec, controller: str, iterations: int, overrides) -> str:
+def _inputs_digest(files: dict[str, str | None], spec, controller: str, iterations: int, overrides) -> str:
     data = {
         "files": files,
         "overrides": finite_json(dict(overrides or {})),
