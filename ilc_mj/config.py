@@ -473,10 +473,10 @@ def _controllers(
             raise ConfigError(where, f"{prefix}.table", f"must be a string, got {table_name!r}")
         thesis = raw.get("thesis", {})
         if not isinstance(thesis, Mapping) or not all(
-            isinstance(v, str | int | float) and not isinstance(v, bool) for v in thesis.values()
+            isinstance(v, str) or (_is_real(v) and math.isfinite(v)) for v in thesis.values()
         ):
             raise ConfigError(
-                where, f"{prefix}.thesis", f"must be a table of numbers and strings, got {thesis!r}"
+                where, f"{prefix}.thesis", f"must be a table of finite numbers and strings, got {thesis!r}"
             )
         baseline = raw.get("baseline", False)
         if not isinstance(baseline, bool):

@@ -127,6 +127,12 @@ def test_set_a_key_and_inside_it_is_one_line(capsys, sets):
         ({"reference.servo_angle.frequency": 1e306}, "reference.servo_angle"),
         ({"controllers.pd.gamma": float("inf")}, "controllers.pd.gamma"),
         ({"open_loop.servo_voltage": float("nan")}, "open_loop.servo_voltage"),
+        ({"controllers.pd.thesis.max_error_deg": float("inf")}, "controllers.pd.thesis"),
+        (
+            {"controllers.pd.expect.converged_within": 3, "controllers.pd.expect.tolerance": float("nan")},
+            "expect",
+        ),
+        ({"control_timestep": float("nan")}, "control_timestep"),
     ],
 )
 def test_non_finite_input_is_a_config_error(tmp_path, override, key):
