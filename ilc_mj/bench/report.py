@@ -308,6 +308,13 @@ def _header(summary: dict[str, Any], directory: Path) -> list[str]:
             + (" with local changes" if project.get("dirty") else "")
             + (f", on {made['platform']}" if made.get("platform") else "")
         )
+    if kind == "sweep":  # one controller, many runs: its own section says what is in it
+        lines += [
+            "",
+            "*converged at* is the first trial whose max \\|e\\| is within the tolerance and "
+            "stays so (`docs/conventions.md` §6).",
+        ]
+        return lines
     lines += [
         "",
         "Thesis columns come from each controller's `[thesis]` table in its task "

@@ -91,30 +91,35 @@ class Parameter:
     kind: str
     targets: tuple[str, ...]
     doc: str
+    unit: str = ""  # of the nominal value (nominal_values)
 
 
 #: per plant, the names ``--perturb`` takes and what each scales
 PARAMETERS: dict[str, dict[str, Parameter]] = {
     "srv02_rigid": {
-        "mass": Parameter("mass", ("bar",), "the bar load's mass (its inertia with it)"),
-        "inertia": Parameter("inertia", ("bar",), "the bar load's inertia"),
-        "gain": Parameter("gain", ("servo_voltage",), "the motor's torque per volt and back-EMF"),
-        "damping": Parameter("damping", ("servo",), "the load shaft's viscous friction Beq"),
+        "mass": Parameter("mass", ("bar",), "the bar load's mass (its inertia with it)", "kg"),
+        "inertia": Parameter("inertia", ("bar",), "the bar load's inertia", "kg·m²"),
+        "gain": Parameter("gain", ("servo_voltage",), "the motor's torque per volt and back-EMF", "N·m/V"),
+        "damping": Parameter("damping", ("servo",), "the load shaft's viscous friction Beq", "N·m·s/rad"),
     },
     "srv02_flex": {
-        "mass": Parameter("mass", ("tip_mass",), "the link's tip mass (its inertia with it)"),
-        "gain": Parameter("gain", ("servo_voltage",), "the motor's torque per volt and back-EMF"),
-        "damping": Parameter("damping", ("servo",), "the hub's viscous friction Beq"),
+        "mass": Parameter("mass", ("tip_mass",), "the link's tip mass (its inertia with it)", "kg"),
+        "gain": Parameter("gain", ("servo_voltage",), "the motor's torque per volt and back-EMF", "N·m/V"),
+        "damping": Parameter("damping", ("servo",), "the hub's viscous friction Beq", "N·m·s/rad"),
     },
     "qdrone": {
-        "mass": Parameter("mass", ("qdrone",), "the drone's mass (its inertia with it)"),
-        "inertia": Parameter("inertia", ("qdrone",), "the drone's inertia"),
-        "gain": Parameter("gain", ("rotor_1", "rotor_2", "rotor_3", "rotor_4"), "every rotor's thrust"),
+        "mass": Parameter("mass", ("qdrone",), "the drone's mass (its inertia with it)", "kg"),
+        "inertia": Parameter("inertia", ("qdrone",), "the drone's inertia", "kg·m²"),
+        "gain": Parameter(
+            "gain", ("rotor_1", "rotor_2", "rotor_3", "rotor_4"), "every rotor's thrust", "N/N"
+        ),
     },
     "gimbal": {
-        "mass": Parameter("mass", ("qdrone",), "the carried drone's mass (its inertia with it)"),
-        "gain": Parameter("gain", ("rotor_1", "rotor_2", "rotor_3", "rotor_4"), "every rotor's thrust"),
-        "damping": Parameter("damping", ("roll", "yaw"), "the roll and yaw bearings' damping"),
+        "mass": Parameter("mass", ("qdrone",), "the carried drone's mass (its inertia with it)", "kg"),
+        "gain": Parameter(
+            "gain", ("rotor_1", "rotor_2", "rotor_3", "rotor_4"), "every rotor's thrust", "N/N"
+        ),
+        "damping": Parameter("damping", ("roll", "yaw"), "the roll and yaw bearings' damping", "N·m·s/rad"),
     },
 }
 
@@ -519,7 +524,7 @@ def execute_sweep(
         "options": {"backend": backend, "batch": batch, **({"address": address} if address else {})},
         "host": {"cpus": os.cpu_count()},
         "versions": versions(),
-        "sweep": {**sweep.to_dict(), "kind": sweep.kind, "nominal": nominal},
+        "sweep": {**sweep.to_dict(), "kind": sweep.kind, "plant": spec.plant, "nominal": nominal},
         "workers": n_workers,
     }
     entries: dict[str, dict[str, Any]] = {}
@@ -774,6 +779,12 @@ def write_figures(summary: dict[str, Any], directory: Path) -> list[Path]:
     return [save_figure(fig, fig_dir / "sweep_histograms.png")]
 
 
+def _units(info: dict[str, Any], name: str) -> str:
+    """Returns the unit of a perturbed parameter's nominal value ("" when unknown)."""
+    param = PARAMETERS.get(info.get("plant", ""), {}).get(name)
+    return param.unit if param is not None else ""
+
+
 def fraction_converged(summary: dict[str, Any]) -> float:
     """Returns the fraction of the sweep's points that converged (of all its points)."""
     jobs = summary["jobs"]
@@ -791,7 +802,10 @@ def report_lines(summary: dict[str, Any], directory: Path, figures: bool = True)
         "grid " + " × ".join(f"{n} ∈ {{{', '.join(f'{v:.4g}' for v in vals)}}}" for n, vals in info["grid"])
         if info["grid"]
         else f"Monte Carlo, {info['samples']} samples (seed {info['seed']}): "
-        + ", ".join(f"{n} × U(1 ± {p:g}), nominal {info['nominal'][n]:.6g}" for n, p in info["perturb"])
+        + ", ".join(
+            f"{n} × U(1 ± {p:g}), nominal {info['nominal'][n]:.6g} {_units(info, n)}".rstrip()
+            for n, p in info["perturb"]
+        )
     )
     k = info.get("iterations") or max([e.get("finished_iterations") or 0 for e in jobs] + [0])
     lines += [
