@@ -307,11 +307,7 @@ def _cmd_run(args) -> int:
         save(run)
     except KeyboardInterrupt:  # outside a trial (a learning update, a save): what is saved stays
         bar.close()
-        kept = (
-            f"{saved['trials']} finished trials kept in {saved['path']}"
-            if saved["path"]
-            else "no trial finished"
-        )
+        kept = f"{_trials(saved['trials'])} kept in {saved['path']}" if saved["path"] else "no trial finished"
         print(f"ilc-mj: interrupted by {signals.name}: {kept}", file=sys.stderr)
         return signals.code
     finally:
@@ -330,11 +326,15 @@ def _cmd_run(args) -> int:
         print(f"saved {path} and {path.with_suffix('.npz').name}")
     if run.status == "interrupted":
         print(
-            f"ilc-mj: interrupted by {signals.name}: {run.iterations} finished trials kept in {path}",
+            f"ilc-mj: interrupted by {signals.name}: {_trials(run.iterations)} kept in {path}",
             file=sys.stderr,
         )
         return signals.code
     return EXIT_OK if run.status == "complete" else EXIT_FAILED
+
+
+def _trials(n: int) -> str:
+    return f"{n} finished trial{'s' if n != 1 else ''}"
 
 
 def _live_recording(args, spec):

@@ -435,8 +435,26 @@ def test_save_failure_keeps_the_trials_saved_before(tmp_path, capsys, monkeypatc
     assert sorted(p.name for p in tmp_path.iterdir()) == [f"{STEM}.json", f"{STEM}.npz"], "a .tmp was left"
 
 
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
-def test_signal_during_a_run_keeps_every_finished_trial(tmp_path, signum):
+def test_sigint_during_a_save_waits_for_the_save_then_stops(tmp_path, capsys, monkeypatch):
+    original = Run.save
+
+    def save(run, directory, stem=None, checkpoint=False):
+        if run.iterations == 2:  # Ctrl-C in the middle of writing trial 2's checkpoint
+            os.kill(os.getpid(), signal.SIGINT)
+        return original(run, directory, stem, checkpoint)
+
+    monkeypatch.setattr(Run, "save", save)
+    argv = ["run", TASK, "-c", "pd", "--set", "horizon_steps=100", "-k", "5", "--out", tmp_path]
+    code, _, err = run_cli(capsys, *argv)
+    assert code == 130
+    one_line(err, "interrupted by SIGINT", "2 finished trials kept")
+    run = Run.load(tmp_path / f"{STEM}.json")  # the .json and the .npz of trial 2, paired
+    assert run.iterations == 2 and run.status == "interrupted"
+    assert json.loads((tmp_path / f"{STEM}.json").read_text())["iterations"] == 2
+
+
+def test_sigterm_during_a_run_keeps_every_finished_trial(tmp_path):
+    signum = signal.SIGTERM
     argv = ["run", TASK, "-c", "pd", "-k", "1000", "--set", "horizon_steps=500", "--path", "dm_control"]
     proc = subprocess.Popen(
         [sys.executable, "-m", "ilc_mj", *argv, "--out", str(tmp_path), "-q"],
