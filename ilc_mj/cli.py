@@ -736,6 +736,7 @@ def _cmd_sweep(args) -> int:
         directory = Path(args.out) if args.out else new_run_id(Path("results"))
         if (directory / SUMMARY).is_file():
             raise IlcError(f"{directory} already holds results; --resume {directory} or choose another --out")
+        check_directory(directory, "--out")
     bar = None
 
     def start(pending: int, workers: int) -> None:
@@ -1176,7 +1177,7 @@ def _failure(err: BaseException) -> tuple[int, str]:
 
 def _check_counts(args) -> None:
     """Rejects counts below 1 (``-k 0``, ``-j 0``) and empty selectors (``--tasks ''``)."""
-    for flag in ("iterations", "jobs"):
+    for flag in ("iterations", "jobs", "workers", "samples", "batch"):
         value = getattr(args, flag, None)
         if value is not None and value < 1:
             raise ConfigError(f"--{flag}", str(value), "must be an integer >= 1")

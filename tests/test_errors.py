@@ -314,6 +314,9 @@ def test_internal_error_is_one_line_exit_1(capsys, monkeypatch):
         (["compare", TASK, "-j", "0"], "--jobs"),
         (["run", TASK, "-c", "pd", "-k", "0"], "--iterations"),
         (["run", TASK, "-c", "pd", "-k", "-3"], "--iterations"),
+        (["sweep", TASK, "-c", "pd", "-j", "0"], "--workers"),
+        (["sweep", TASK, "-c", "pd", "--samples", "0"], "--samples"),
+        (["score", "pd", "-j", "0"], "--jobs"),
     ],
 )
 def test_empty_selector_or_count_below_one_is_an_error(tmp_path, capsys, monkeypatch, argv, flag):
