@@ -401,7 +401,7 @@ def heat_values(matrix: Mapping[str, Any], metric: Metric) -> np.ndarray:
                 continue
             v = c.get(metric.key)
             if metric.key == "converged_at":
-                out[i, j] = v if v is not None else (c["iterations"] + 1 if c["iterations"] else np.nan)
+                out[i, j] = v if v is not None else (np.inf if c["iterations"] else np.nan)
             elif metric.colour == "tolerance" and v is not None:
                 out[i, j] = math.log10(max(v["ratio"], 1e-6))
             elif metric.key == "monotone" and v is not None:
@@ -410,6 +410,9 @@ def heat_values(matrix: Mapping[str, Any], metric: Metric) -> np.ndarray:
                 out[i, j] = v["value"]
             elif isinstance(v, int | float):
                 out[i, j] = float(v)
+    if metric.key == "converged_at":  # not converged: one past the most trials of any run, the worst
+        runs = [c["iterations"] for cells in matrix["cells"].values() for c in cells.values()]
+        out[np.isinf(out)] = max(runs, default=0) + 1
     if metric.colour == "row":  # units differ from row to row: each row against its largest
         with np.errstate(invalid="ignore", divide="ignore"):
             peak = np.nanmax(np.where(np.isnan(out), -np.inf, out), axis=1, keepdims=True)
@@ -435,7 +438,7 @@ def heatmap(matrix: Mapping[str, Any], metric: Metric, path: str | Path | None =
             "viridis",
             1.0,
             max(2.0, float(np.nanmax(values)) if np.isfinite(values).any() else 2.0),
-            "trials",
+            "trials (top: not converged)",
         ),
         "flag": ("RdYlGn", 0.0, 1.0, "no / yes"),
         "row": ("Blues", 0.0, 1.0, "relative to the row's largest"),
