@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 import numbers
 import time
 from collections.abc import Callable
@@ -61,6 +62,13 @@ MEASUREMENT_NOISE = "measurement_noise"
 
 def _as_vector(x) -> np.ndarray:
     return np.atleast_1d(np.asarray(x, dtype=float)).ravel()
+
+
+def _finite(action) -> bool:
+    """Whether every entry of one step's action is finite (a float list: ~0.4 µs, a tenth
+    of np.all(np.isfinite(...)) on a few entries)."""
+    values = action.ravel().tolist() if isinstance(action, np.ndarray) else np.ravel(action).tolist()
+    return all(map(math.isfinite, values))
 
 
 def _trial(
@@ -100,7 +108,7 @@ def _trial(
                 column.append(value)
         action = policy(time_step)
         rows["u"].append(action)
-        if not np.all(np.isfinite(action)):  # before env.step: the dead-zone maps NaN to 0 V
+        if not _finite(action):  # before env.step: the dead-zone maps NaN to 0 V
             check_finite("control", np.asarray(rows["u"], dtype=float), np.asarray(rows["t"], dtype=float))
         if policy_signals:
             last = policy.last_signals
