@@ -65,8 +65,8 @@ def _as_vector(x) -> np.ndarray:
 
 
 def _finite(action) -> bool:
-    """Whether every entry of one step's action is finite (a float list: ~0.4 µs, a tenth
-    of np.all(np.isfinite(...)) on a few entries)."""
+    """Whether every entry of one step's action is finite (on a float list: under 1 µs,
+    against about 5 µs for np.all(np.isfinite(...)) on one entry)."""
     values = action.ravel().tolist() if isinstance(action, np.ndarray) else np.ravel(action).tolist()
     return all(map(math.isfinite, values))
 
