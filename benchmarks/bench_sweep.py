@@ -12,7 +12,9 @@ Measured, each once, on this machine (``uptime``'s load is printed before and af
   single-threaded ``mujoco.rollout`` call per trial (``raw C``): CPU seconds of this
   process (``benchmarks/bench_step.py``'s definitions);
 * ``batched``: :func:`ilc_mj.bench.sweep.run_points` over every sample as one lockstep batch
-  (runs in memory, nothing written) with 1 and 2 MuJoCo threads: wall and CPU seconds;
+  (runs in memory, nothing written): one single-threaded call per trial, one 2-thread call
+  per trial, and two lockstep groups of single-threaded calls (what ``--workers 2`` runs):
+  wall and CPU seconds;
 * ``sweep``: the whole ``ilc-mj sweep`` (:func:`~ilc_mj.bench.sweep.execute_sweep`: plan,
   batches of 16, each run's .npz + .json, summary, figures) with 1 and 2 workers, and with
   the Ray backend on a local Ray instance of 2 CPUs (first run: the workers start and
@@ -106,17 +108,18 @@ def main() -> int:
     print(f"load before: {_load()} ({os.cpu_count()} cores)")
     sw.run_points(data, pts[:1], threads=1)  # warm-up: imports, the first model
     rows: list[tuple[str, float, float]] = []
-    best: dict[int, tuple[float, float]] = {}
-    for _ in range(args.repeat):  # interleaved: a busy neighbour slows both alike
-        for threads in (1, 2):
-            results, w, c = _timed(lambda t=threads: sw.run_points(data, pts, threads=t))
-            if threads not in best or w < best[threads][0]:
-                best[threads] = (w, c)
+    best: dict[tuple[int, int], tuple[float, float]] = {}
+    ways = {(1, 1): "batched, 1 thread", (2, 1): "batched, one 2-thread call", (1, 2): "batched, 2 groups"}
+    for _ in range(args.repeat):  # interleaved: a busy neighbour slows each alike
+        for threads, groups in ways:
+            results, w, c = _timed(lambda t=threads, g=groups: sw.run_points(data, pts, threads=t, groups=g))
+            if (threads, groups) not in best or w < best[threads, groups][0]:
+                best[threads, groups] = (w, c)
     runs = [r for _, r in results]
     assert all(isinstance(r, Run) and r.status == "complete" for r in runs), "a run did not complete"
-    (wall, cpu), (wall2, cpu2) = best[1], best[2]
-    rows.append(("batched, 1 thread", wall, cpu))
-    rows.append(("batched, 2 threads", wall2, cpu2))
+    for key, label in ways.items():
+        rows.append((label, *best[key]))
+    (wall, cpu), (wall2, _), (wall_g, _) = best[1, 1], best[2, 1], best[1, 2]
     raw_loop, raw_c = raw_seconds(sweep, points, runs)
     with tempfile.TemporaryDirectory() as tmp:
         if args.batched_only:
@@ -145,7 +148,8 @@ def main() -> int:
         print(f"{label:38s} {w:8.2f} {c:8.2f} {w / raw_loop:9.2f} {c / raw_loop:8.2f} {1e6 * w / steps:8.2f}")
     one = dict((label, w) for label, w, _ in rows)
     print(
-        f"\n1 → 2 threads (batched): {wall / wall2:.2f}× faster (target ≥ 1.7); "
+        f"\n1 → 2 cores (batched): one 2-thread call {wall / wall2:.2f}×, 2 groups {wall / wall_g:.2f}× "
+        "faster (target ≥ 1.7); "
         f"1 thread: CPU {cpu / raw_loop:.2f}× the raw loop, {cpu / raw_c:.2f}× raw C (target ≤ 1.5)"
     )
     if args.batched_only:

@@ -306,3 +306,10 @@ def test_what_on_run_raises_reaches_the_caller_after_every_member_ended():
     with pytest.raises(OSError, match="disk full"):
         run_batch([Member(spec, "pd", 2), Member(spec, "pd", 2)], on_run=save)
     assert sorted(ended) == [0, 1]
+
+
+def test_members_dealt_to_lockstep_groups_equal_their_runs_alone():
+    specs = [short(**{"controllers.pd.gamma": g}) for g in (0.5, 0.8, 1.1)]
+    members = [Member(s, "pd", TRIALS) for s in specs]
+    for member, run in zip(members, run_batch(members, groups=2), strict=True):
+        assert_same_run(run, run_controller(member.spec, "pd", TRIALS))

@@ -20,9 +20,10 @@ status, converged-at and final max |e|), ``figures/sweep_*.png`` and ``report.md
 Sweep section, :func:`report_lines`). ``--resume DIR`` runs the points not finished yet.
 
 Backends: ``local`` (the default, no server) runs feed-forward controllers in batches in
-this process, one multithreaded rollout call per trial across a batch
-(:mod:`ilc_mj.run.batch`, ``--workers`` MuJoCo threads), and feedback controllers one
-point per process (``--workers`` processes). ``ray`` (optional extra ``ilc_mj[ray]``,
+this process (:mod:`ilc_mj.run.batch`): a batch is dealt to ``--workers`` lockstep groups,
+each trial of a group one rollout call across its runs' models, the groups' calls side by
+side on the cores (one group's Python runs while another's call is in MuJoCo); feedback
+controllers run one point per process (``--workers`` processes). ``ray`` (optional extra ``ilc_mj[ray]``,
 imported only here) sends each batch (a feedback controller's: each point) to a Ray task
 of one CPU on the cluster at ``--address`` (default: a local Ray instance started for the
 sweep) and saves what comes back. Every point is the same run whatever the backend and
@@ -402,11 +403,12 @@ def run_points(
     point_data: Sequence[dict[str, Any]],
     threads: int = 1,
     on_run: Callable[[int, Run | BaseException], None] | None = None,
+    groups: int = 1,
 ) -> list[tuple[int, Run | str]]:
-    """Runs points of a sweep as one lockstep batch (:func:`ilc_mj.run.batch.run_batch`);
-    returns [(point index, Run or the error message)] in the order given. Arguments are
-    plain data (``Sweep.to_dict``, ``Point.to_dict``) so that a process or a Ray task can
-    run it."""
+    """Runs points of a sweep as a lockstep batch (:func:`ilc_mj.run.batch.run_batch`, with
+    its ``threads`` and ``groups``); returns [(point index, Run or the error message)] in
+    the order given. Arguments are plain data (``Sweep.to_dict``, ``Point.to_dict``) so that
+    a process or a Ray task can run it."""
     sweep = Sweep.from_dict(sweep_data)
     points = [Point.from_dict(p) for p in point_data]
     shared = sweep.spec() if not sweep.grid else None
@@ -420,7 +422,7 @@ def run_points(
         for p in points
     ]
     callback = None if on_run is None else (lambda i, r: on_run(points[i].index, r))
-    results = run_batch(members, threads=threads, on_run=callback)
+    results = run_batch(members, threads=threads, groups=groups, on_run=callback)
     return [
         (p.index, r if isinstance(r, Run) else f"{type(r).__name__}: {r}")
         for p, r in zip(points, results, strict=True)
@@ -495,8 +497,8 @@ def execute_sweep(
 ) -> SweepOutcome:
     """Runs the sweep's points (those not finished when ``resume``) into ``directory``.
 
-    ``workers``: MuJoCo threads of the batched rollout (feed-forward controllers) or
-    processes (feedback controllers) of the local backend, default the number of cores;
+    ``workers``: lockstep groups of a batch (feed-forward controllers) or processes
+    (feedback controllers) of the local backend, default the number of cores;
     ``batch``: points per batch; ``address``: the Ray cluster (``ray`` backend).
     ``on_start(pending, workers)`` before the first point, ``on_done(entry, done,
     pending)`` after each. ``summary.json`` is written before, after every point and at
@@ -575,7 +577,7 @@ def execute_sweep(
             _run_ray(sweep_data, chunks, address, record)
         elif lockstep:
             for chunk in chunks:
-                run_points(sweep_data, [p.to_dict() for p in chunk], threads=n_workers, on_run=record)
+                run_points(sweep_data, [p.to_dict() for p in chunk], groups=n_workers, on_run=record)
                 if any(entries[p.stem]["status"] == "incomplete" for p in chunk):
                     raise KeyboardInterrupt  # a member was interrupted: stop here
         else:

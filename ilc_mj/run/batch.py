@@ -7,10 +7,12 @@ interruption, the saved :class:`~ilc_mj.run.results.Run`) is the runner's own. W
 threads share is :class:`LockstepRollout`: a feed-forward trial (the policy's
 :meth:`~ilc_mj.control.policies.base.ILCPolicy.planned_input`, played by the fast path in
 one ``rollout`` call, :mod:`ilc_mj.run.fast`) waits there until every live member has asked
-for its trial, and then all of them are played in **one multithreaded**
-``mujoco.rollout`` call across the B models and initial states. The between-trial
-updates of the B policies follow in their threads (Python, one at a time under the GIL,
-a few per cent of a trial).
+for its trial, and then all of them are played in **one** ``mujoco.rollout`` call across
+the B models and initial states (multithreaded with ``threads``). The between-trial
+updates of the B policies follow in their threads (Python, one at a time under the GIL:
+10–20 % of a trial of the rigid arm). With ``groups`` G the members are dealt to G such
+locksteps: G calls per trial, each of B/G models, run side by side from their threads
+(MuJoCo releases the GIL), so one group's Python overlaps another's physics.
 
 Why it equals the run done alone, bitwise: every roll of a batched call does the solo
 call's arithmetic (``mj_setState`` of the full physics state, zero warm-start, the same
@@ -235,6 +237,7 @@ def run_batch(
     members: Sequence[Member],
     *,
     threads: int = 1,
+    groups: int = 1,
     path: str = "auto",
     on_run: Callable[[int, Run | BaseException], None] | None = None,
     lockstep: LockstepRollout | None = None,
@@ -242,19 +245,25 @@ def run_batch(
     """Runs the members in lockstep (module docstring); returns, in member order, each
     member's :class:`~ilc_mj.run.results.Run` or the exception its run raised.
 
-    ``threads``: MuJoCo threads of the batched rollout call (1: the calling thread).
-    ``on_run(index, result)`` is called from the member's thread as each one ends; what it
-    raises is raised here once every member has ended.
-    Ctrl-C stops every member at its next trial (their runs say ``interrupted``).
-    ``lockstep``: the :class:`LockstepRollout` to play the trials with (its ``calls`` and
-    ``rolls`` count them; ``threads`` is then its own), default a new one."""
+    ``threads``: MuJoCo threads of each batched rollout call (1: the calling thread).
+    ``groups``: lockstep groups the members are dealt to (member i to group i mod G), each
+    with its own call per trial: G single-threaded groups keep G cores busy, and the
+    Python between one group's calls runs while another group's call is in MuJoCo (which
+    releases the GIL). ``on_run(index, result)`` is called from the member's thread as each
+    one ends; what it raises is raised here once every member has ended. Ctrl-C stops
+    every member at its next trial (their runs say ``interrupted``). ``lockstep``: the
+    one :class:`LockstepRollout` to play every trial with (its ``calls`` and ``rolls``
+    count them; ``threads`` and ``groups`` are then its own), default new ones."""
     own = lockstep is None
-    if lockstep is None:
-        lockstep = LockstepRollout(nthread=threads if threads > 1 else 0)
+    locks = (
+        [lockstep]
+        if lockstep is not None
+        else [LockstepRollout(nthread=threads if threads > 1 else 0) for _ in range(max(1, groups))]
+    )
     results: list[Run | BaseException | None] = [None] * len(members)
     failures: list[BaseException] = []  # what on_run raised (saving a run, say)
 
-    def work(i: int, member: Member) -> None:
+    def work(i: int, member: Member, lock: LockstepRollout) -> None:
         try:
             results[i] = run_controller(
                 member.spec,
@@ -262,21 +271,25 @@ def run_batch(
                 member.iterations,
                 path=path,
                 plant_change=member.plant_change,
-                rollout=lockstep.slot(),
+                rollout=lock.slot(),
             )
         except BaseException as err:  # noqa: BLE001 - handed back to the caller
             results[i] = err
         finally:
-            lockstep.leave()
+            lock.leave()
         if on_run is not None:
             try:
                 on_run(i, results[i])
             except BaseException as err:  # noqa: BLE001 - raised in the caller's thread
                 failures.append(err)
 
-    workers = [threading.Thread(target=work, args=(i, m), daemon=True) for i, m in enumerate(members)]
-    for _ in workers:
-        lockstep.enter()  # all live before any asks: the first call waits for the rest
+    dealt = [locks[i % len(locks)] for i in range(len(members))]
+    workers = [
+        threading.Thread(target=work, args=(i, m, lock), daemon=True)
+        for i, (m, lock) in enumerate(zip(members, dealt, strict=True))
+    ]
+    for lock in dealt:
+        lock.enter()  # all live before any asks: the first call waits for the rest
     try:
         for w in workers:
             w.start()
@@ -284,12 +297,14 @@ def run_batch(
             while w.is_alive():
                 w.join(0.2)
     except KeyboardInterrupt:
-        lockstep.stop()
+        for lock in locks:
+            lock.stop()
         for w in workers:
             w.join()
     finally:
         if own:
-            lockstep.close()
+            for lock in locks:
+                lock.close()
     if failures:
         raise failures[0]
     return results  # type: ignore[return-value]
