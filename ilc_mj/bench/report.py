@@ -263,8 +263,8 @@ def build(
     if incomplete:
         lines += ["", "## Not finished", ""]
         lines += [
-            f"- {e['task']} · {e['controller']}: {e['status']}"
-            + (f" — {e['message']}" if e.get("message") else "")
+            f"- {e['task']}{f' [{c}]' if (c := e.get('condition')) else ''} · {e['controller']}: "
+            f"{e['status']}" + (f" — {e['message']}" if e.get("message") else "")
             for e in incomplete
         ]
         command = "sweep" if kind == "sweep" else "bench"
