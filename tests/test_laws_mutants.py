@@ -269,3 +269,31 @@ def test_learn_disturbance_eq_3_80():
     alternating = np.where(np.arange(n) % 2, 1.0, -1.0)
     out = flexible.learn_disturbance(np.zeros(n), alternating, 0.5, 9.0, q_cutoff_hz=1.0, dt=0.002)
     assert np.max(np.abs(out[n // 4 : -n // 4])) < 0.01
+
+
+def test_zero_phase_lowpass_of_a_trial_shorter_than_the_default_padding():
+    """A 10-sample trial through the 4th-order filter: padded as far as it allows, no error."""
+    x = np.full(10, 0.3)
+    np.testing.assert_allclose(classic.zero_phase_lowpass(x, 5.0, 0.002, 4), x, atol=1e-9)
+    np.testing.assert_allclose(classic.zero_phase_lowpass(x, 5.0, 0.002, 6), x, atol=1e-6)
+
+
+def test_the_flexible_laws_reject_vectors_of_different_lengths():
+    """A regressor and an estimate of different lengths are an error, not a silent
+    truncation to the shorter one."""
+    six, five = (1.0,) * 6, (1.0,) * 5
+    with pytest.raises(ValueError):
+        flexible.tracking_torque(0.1, six, five, 0.0, 1.0, 1.0)
+    with pytest.raises(ValueError):
+        flexible.theta_rate(five, six, six, 0.1, 0.1, 1.0, 0.01, 0.01)
+    with pytest.raises(ValueError):
+        flexible.theta_step(six, five, 0.01, 1.0)
+    with pytest.raises(ValueError):
+        flexible.xi_step((1.0, 0.2, 0.9, -0.1, 0.0), 0.1, 2.0, 0.4, 3.0, 0.05, 0.002, 0.1, 10.0, 5.0)
+
+
+def test_learn_disturbance_defaults_to_no_q_filter_and_clips_both_ways():
+    w, s = np.array([0.9, -0.9, 0.0, 0.5]), np.array([1.0, -1.0, 4.0, -1.0])
+    expected = [1.0, -1.0, 1.0, 0.0]  # ŵ + φ s with φ = 0.5, within ±1
+    np.testing.assert_allclose(flexible.learn_disturbance(w, s, 0.5, 1.0), expected)
+    np.testing.assert_allclose(flexible.learn_disturbance(w, s, 0.5, 1.0, dt=0.002), expected)

@@ -96,3 +96,15 @@ def test_rising_rule_needs_the_input_pinned_and_the_error_rising():
     assert _diverging([5.0, 1.0, 1.01, 1.0, 1.03], saturated=pinned) is None  # a dip
     assert _diverging([5.0, 1.01, 1.02, 1.03], saturated=pinned[1:]) is None  # 3 trials: too few
     assert _diverging([5.0, 1.0, 1.0, 1.02, 1.03], saturated=pinned) is None  # flat once
+
+
+def test_a_channel_exactly_at_its_tolerance_is_within_it():
+    """As for converged-at, max |e| equal to the tolerance is within it: not diverging."""
+    assert _diverging([0.05, 0.1, 0.1], tolerance=0.1) is None
+    assert _diverging([0.05, 0.1, 0.1], tolerance=0.099) == metrics.Diverging("growth", 0, 1, 3)
+
+
+def test_rising_needs_more_trials_than_it_compares():
+    """Rising for 3 trials needs 4 (the first is the one it rises from)."""
+    assert _diverging([1.0, 1.04, 1.08], saturated=[True] * 3) is None
+    assert _diverging([1.0, 1.02, 1.04, 1.08], saturated=[True] * 4) == metrics.Diverging("rising", 0, 1, 4)
