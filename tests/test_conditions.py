@@ -11,7 +11,7 @@ from scipy import signal
 import ilc_mj
 from ilc_mj.cli import main
 from ilc_mj.config import load_task
-from ilc_mj.env.conditions import band_limited, effect_rng, trial_draw
+from ilc_mj.env.conditions import band_limited, effect_rng, format_conditions, trial_draw
 from ilc_mj.errors import ConfigError
 from ilc_mj.run.runner import MEASUREMENT_NOISE, run_controller
 
@@ -22,6 +22,7 @@ TRIALS = 3  # the third trial runs on what the policy learned from two noisy one
 ARM = {
     "noise": {"noise.servo_angle.std": 0.0015, "noise.servo_angle.rate_std": 0.02},
     "coloured_noise": {"noise.servo_angle.std": 0.002, "noise.servo_angle.bandwidth_hz": 20.0},
+    "encoder_noise": {"noise.servo_angle.std": 0.0015, "noise.servo_angle.rate": "difference"},
     "disturbances": {"disturbances.amplitude": 0.3, "disturbances.delay": 0.2},
     "random_signals": {"random_input.servo_voltage.std": 0.1, "random_input.servo_voltage.bandwidth_hz": 2.0,
                        "random_force.bar": 0.02},
@@ -174,6 +175,18 @@ def test_noise_has_its_std_and_its_band():
     assert abs(np.corrcoef(forces.T)[0, 1]) < 0.1  # the axes are independent
 
 
+def test_a_differenced_rate_carries_the_backward_difference_of_the_outputs_noise():
+    spec = load_task("srv02_rigid/sine", **{f"conditions.{k}": v for k, v in ARM["encoder_noise"].items()})
+    draw = trial_draw(spec, 1)
+    n, dt = spec.horizon_steps + 1, spec.control_timestep
+    assert draw.noise.shape == draw.noise_rate.shape == (n, 1)
+    # ṅ_k = (n_k − n_{k−1})/Δ: from t_1 on it is the difference of the samples drawn for y
+    assert np.array_equal(draw.noise_rate[1:, 0], np.diff(draw.noise[:, 0]) / dt)
+    # white y noise of std σ: its difference has std √2·σ/Δ (1.06 rad/s at one encoder count)
+    assert abs(draw.noise_rate.std() / (np.sqrt(2) * 0.0015 / dt) - 1.0) < 0.05
+    assert "rate differenced from y" in " ".join(format_conditions(spec.conditions))
+
+
 def test_initial_state_error_moves_the_start():
     spec = _task("srv02_rigid/sine", ARM["initial_state"])
     run = run_controller(spec, "pd", 2)
@@ -264,6 +277,7 @@ def test_no_conditions_and_all_zero_conditions_are_the_default():
         ),
         ("noise.servo_angle.bandwidth_hz", 300.0, "bandwidth_hz: must be below the Nyquist frequency"),
         ("noise.servo_angle.colour", 1.0, "conditions.noise.servo_angle.colour: unknown key"),
+        ("noise.servo_angle.rate", "tacho", "noise.servo_angle.rate: must be one of sensor, difference"),
         ("disturbances.amplitude", 1.5, "conditions.disturbances.amplitude: must be <= 1.0, got 1.5"),
         ("disturbances.delay", -1.0, "conditions.disturbances.delay: must be >= 0.0, got -1.0"),
         ("random_input.motor", 0.1, "conditions.random_input.motor: unknown actuator 'motor'"),
@@ -281,6 +295,13 @@ def test_bad_conditions_name_file_key_and_value(key, value, message):
     with pytest.raises(ConfigError, match="^tasks/srv02_rigid/sine.toml: ") as err:
         load_task("srv02_rigid/sine", **{f"conditions.{key}": value})
     assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_differenced_rate_with_a_rate_std_of_its_own_is_refused():
+    keys = {"conditions.noise.servo_angle.std": 0.001, "conditions.noise.servo_angle.rate_std": 0.1,
+            "conditions.noise.servo_angle.rate": "difference"}  # fmt: skip
+    with pytest.raises(ConfigError, match="noise.servo_angle.rate: a differenced rate carries y's noise"):
+        load_task("srv02_rigid/sine", **keys)
 
 
 def test_condition_option_is_set_conditions(tmp_path, capsys):

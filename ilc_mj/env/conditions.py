@@ -18,7 +18,11 @@ Keys (all optional; units those of the output, actuator, body or joint named):
 * ``seed`` (int ≥ 0).
 * ``noise.<output>``: a number (the std, white) or a table ``std`` (Gaussian, per sample),
   ``rate_std`` (on ẏ, units/s), ``bandwidth_hz`` (0: white; > 0: a 4th-order Butterworth
-  low-pass of white noise at this cut-off, scaled so its std is ``std``).
+  low-pass of white noise at this cut-off, scaled so its std is ``std``), ``rate``
+  (``"sensor"``, the default: ẏ is a sensor of its own, noisy by ``rate_std`` alone;
+  ``"difference"``: ẏ is computed from the noisy samples of y, as a velocity estimated from
+  an encoder is, so it carries the backward difference (n_k − n_{k−1})/Δ of y's noise, and
+  ``rate_std`` must be 0).
 * ``disturbances.amplitude`` a ∈ [0, 1]: each of the task's time-varying disturbances
   (``input``, ``force``) scaled by U[1 − a, 1 + a] per trial; ``disturbances.delay`` d (s):
   its time axis shifted by U[−d, d] (the phase of a periodic one).
@@ -64,6 +68,9 @@ WARMUP_PERIODS = 10
 _JOINT_WIDTH = {int(mujoco.mjtJoint.mjJNT_HINGE): 1, int(mujoco.mjtJoint.mjJNT_SLIDE): 1}
 _FREE = int(mujoco.mjtJoint.mjJNT_FREE)
 DISTRIBUTIONS = ("normal", "uniform")
+#: where a noisy output's rate ẏ comes from (``noise.<output>.rate``): its own sensor, or the
+#: backward difference of the noisy samples of y (a velocity estimated from an encoder)
+RATE_SOURCES = ("sensor", "difference")
 _TOP = {"seed", "noise", "disturbances", "random_input", "random_force", "initial_state", "plant"}
 
 
@@ -74,6 +81,12 @@ class NoiseSpec:
     std: float = field(default=0.0, metadata=bounds(lo=0.0, doc="Gaussian std per sample"))
     rate_std: float = field(default=0.0, metadata=bounds(lo=0.0, doc="on its rate ẏ (units/s)"))
     bandwidth_hz: float = field(default=0.0, metadata=bounds(lo=0.0, doc="0: white"))
+    rate: str = "sensor"  # RATE_SOURCES: ẏ from a sensor of its own, or differenced from y
+
+    @property
+    def differenced(self) -> bool:
+        """Returns whether ẏ's noise is the backward difference of y's (``rate = "difference"``)."""
+        return self.rate == "difference" and self.std > 0
 
 
 @dataclass(frozen=True)
@@ -148,7 +161,7 @@ class ConditionsSpec:
     @property
     def has_rate_noise(self) -> bool:
         """Returns whether some output has noise on its rate ẏ."""
-        return any(n.rate_std > 0 for n in self.noise.values())
+        return any(n.rate_std > 0 or n.differenced for n in self.noise.values())
 
 
 def describe(spec: ConditionsSpec | None) -> dict[str, Any]:
@@ -247,6 +260,11 @@ def parse_conditions(
         table.get("noise", {}), where, "conditions.noise", module.OUTPUTS, "output"
     ).items():
         spec = _band(value, NoiseSpec, where, f"conditions.noise.{name}", nyquist)
+        key = f"conditions.noise.{name}.rate"
+        if spec.rate not in RATE_SOURCES:
+            raise ConfigError(where, key, f"must be one of {', '.join(RATE_SOURCES)}, got {spec.rate!r}")
+        if spec.rate == "difference" and spec.rate_std > 0:
+            raise ConfigError(where, key, "a differenced rate carries y's noise: give rate_std = 0")
         if spec.std > 0 or spec.rate_std > 0:
             noise[name] = spec
 
@@ -408,6 +426,12 @@ def trial_draw(task: TaskSpec, trial: int, probe: int = 0) -> TrialDraw:
         columns = {"noise": [], "noise_rate": []}
         for name in task.outputs:
             ns = spec.noise.get(name, NoiseSpec())
+            if ns.differenced:
+                # one sample before t_0 too, so ẏ's noise at t_0 is a difference like the rest
+                n_y = band_limited(rng(f"noise:{name}"), n + 1, ns.std, ns.bandwidth_hz, dt)
+                columns["noise"].append(n_y[1:])
+                columns["noise_rate"].append(np.diff(n_y) / dt)
+                continue
             for kind, std in (("noise", ns.std), ("noise_rate", ns.rate_std)):
                 columns[kind].append(
                     band_limited(rng(f"{kind}:{name}"), n, std, ns.bandwidth_hz, dt)
@@ -509,6 +533,7 @@ def format_conditions(spec: ConditionsSpec | None) -> list[str]:
     lines = [f"seed {spec.seed}: each trial's draw from the seed and its number"]
     for name, n in spec.noise.items():
         parts = [f"std {n.std:g}"] + ([f"rate std {n.rate_std:g}/s"] if n.rate_std else [])
+        parts += ["rate differenced from y"] if n.differenced else []
         lines.append(f"noise.{name}: {', '.join(parts)}, {band(n.bandwidth_hz)}")
     d = spec.disturbances
     if d.amplitude or d.delay:
