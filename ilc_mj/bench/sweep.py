@@ -52,7 +52,13 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ilc_mj.bench.execute import _THREAD_VARS, _init_worker, _stop_pool
+from ilc_mj.bench.execute import (
+    _THREAD_VARS,
+    _init_worker,
+    _signals_as_interrupt,
+    _signals_ignored,
+    _stop_pool,
+)
 from ilc_mj.bench.figures import save_figure
 from ilc_mj.bench.layout import (
     FIGURES,
@@ -473,13 +479,14 @@ class SweepOutcome:
     directory: Path
     summary: dict[str, Any]
     interrupted: bool = False
+    signum: int | None = None  # the signal that stopped it (None: Ctrl-C or not stopped)
 
     @property
     def exit_code(self) -> int:
-        """0 when every point finished (converged or not: a sweep maps both), 130 when
-        stopped, 1 when a point failed."""
+        """0 when every point finished (converged or not: a sweep maps both), 130/143 when
+        stopped by SIGINT/SIGTERM, 1 when a point failed."""
         if self.interrupted:
-            return 130
+            return 128 + (self.signum or 2)
         return 1 if any(e["status"] == "failed" for e in self.summary["jobs"]) else 0
 
 
@@ -570,30 +577,32 @@ def execute_sweep(
     sweep_data = sweep.to_dict()
     start = time.perf_counter()
     interrupted = False
-    try:
-        if not pending:
-            pass
-        elif backend == "ray":
-            _run_ray(sweep_data, chunks, address, record)
-        elif lockstep:
-            for chunk in chunks:
-                run_points(sweep_data, [p.to_dict() for p in chunk], groups=n_workers, on_run=record)
-                if any(entries[p.stem]["status"] == "incomplete" for p in chunk):
-                    raise KeyboardInterrupt  # a member was interrupted: stop here
-        else:
-            _run_processes(sweep_data, pending, n_workers, record)
-    except KeyboardInterrupt:
-        interrupted = True
-    for stem, e in entries.items():
-        if e["status"] == "incomplete" and interrupted:
-            entries[stem] = {**e, "message": "stopped before it finished"}
-    summary["wall_time_s"] = round(time.perf_counter() - start, 2)
-    summary["finished"] = None if interrupted else _dt.datetime.now().isoformat(timespec="seconds")
-    summary["interrupted"] = interrupted
-    write_summary(directory, summary, entries)
+    with _signals_as_interrupt() as received:  # SIGTERM too: stop, keep what is finished
+        try:
+            if not pending:
+                pass
+            elif backend == "ray":
+                _run_ray(sweep_data, chunks, address, record)
+            elif lockstep:
+                for chunk in chunks:
+                    run_points(sweep_data, [p.to_dict() for p in chunk], groups=n_workers, on_run=record)
+                    if any(entries[p.stem]["status"] == "incomplete" for p in chunk):
+                        raise KeyboardInterrupt  # a member was interrupted: stop here
+            else:
+                _run_processes(sweep_data, pending, n_workers, record)
+        except KeyboardInterrupt:
+            interrupted = True
+    with _signals_ignored():  # the summary says how it ended, whatever comes now
+        for stem, e in entries.items():
+            if e["status"] == "incomplete" and interrupted:
+                entries[stem] = {**e, "message": "stopped before it finished"}
+        summary["wall_time_s"] = round(time.perf_counter() - start, 2)
+        summary["finished"] = None if interrupted else _dt.datetime.now().isoformat(timespec="seconds")
+        summary["interrupted"] = interrupted
+        write_summary(directory, summary, entries)
     if not interrupted:
         write_figures(summary, directory)
-    return SweepOutcome(directory, summary, interrupted)
+    return SweepOutcome(directory, summary, interrupted, received.get("signum") if interrupted else None)
 
 
 def _run_processes(sweep_data, pending: Sequence[Point], n_workers: int, record) -> None:

@@ -251,7 +251,8 @@ def run_batch(
     Python between one group's calls runs while another group's call is in MuJoCo (which
     releases the GIL). ``on_run(index, result)`` is called from the member's thread as each
     one ends; what it raises is raised here once every member has ended. Ctrl-C stops
-    every member at its next trial (their runs say ``interrupted``). ``lockstep``: the
+    every member at its next trial (their runs, ``interrupted``, go to ``on_run``) and is
+    raised here once they have all ended. ``lockstep``: the
     one :class:`LockstepRollout` to play every trial with (its ``calls`` and ``rolls``
     count them; ``threads`` and ``groups`` are then its own), default new ones."""
     own = lockstep is None
@@ -301,6 +302,7 @@ def run_batch(
             lock.stop()
         for w in workers:
             w.join()
+        raise
     finally:
         if own:
             for lock in locks:
