@@ -297,3 +297,20 @@ def test_learn_disturbance_defaults_to_no_q_filter_and_clips_both_ways():
     expected = [1.0, -1.0, 1.0, 0.0]  # ŵ + φ s with φ = 0.5, within ±1
     np.testing.assert_allclose(flexible.learn_disturbance(w, s, 0.5, 1.0), expected)
     np.testing.assert_allclose(flexible.learn_disturbance(w, s, 0.5, 1.0, dt=0.002), expected)
+
+
+def test_the_deadzone_inverses_compute_in_double_precision():
+    """A float32 command (a policy's or a recorder's array) gives the float64 result of its
+    value: the inverses do not round to the input's precision."""
+    u32 = np.array([0.1, -0.7, 0.3], dtype=np.float32)
+    u64 = u32.astype(np.float64)
+    exact = deadzone.deadzone_inverse(u32, 0.28, -0.1, 1.0, 0.85)
+    assert exact.dtype == np.float64
+    np.testing.assert_array_equal(exact, deadzone.deadzone_inverse(u64, 0.28, -0.1, 1.0, 0.85))
+    phi_r, phi_l = deadzone.smooth_weights(u32, 0.3)
+    assert phi_r.dtype == phi_l.dtype == np.float64
+    np.testing.assert_array_equal(phi_r, deadzone.smooth_weights(u64, 0.3)[0])
+    xi = (1.0, 0.28, 0.85, -0.085)
+    np.testing.assert_array_equal(
+        deadzone.smooth_inverse(u32, xi, 0.3), deadzone.smooth_inverse(u64, xi, 0.3)
+    )

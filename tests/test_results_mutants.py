@@ -1,0 +1,255 @@
+"""ilc_mj/run/results.py on small hand-made runs (no simulation): the summary's fields and
+metrics, the theory comparison, save/load round trips (compressed and checkpoint), damaged
+files, atomic writes, JSON without NaN, the output checks and the provenance digests."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+
+import numpy as np
+import pytest
+
+import ilc_mj
+from ilc_mj.errors import IlcError
+from ilc_mj.run import results
+from ilc_mj.run.results import DamagedRun, Run
+
+
+def _run(**fields):
+    t = np.arange(4) * 0.01
+    e = np.array(
+        [
+            [[0.2, -0.4], [0.1, 0.0], [0.0, 0.3], [-0.2, 0.1]],
+            [[0.02, 0.01], [-0.03, 0.0], [0.01, 0.02], [0.0, -0.01]],
+        ]
+    )  # (2 trials, 4 samples, 2 outputs)
+    y_d = np.ones_like(e)
+    u = np.array([[[1.0], [-2.0], [0.5], [0.0]], [[3.0], [0.0], [-1.0], [0.0]]])
+    base = dict(
+        task="qdrone/x",
+        controller="ilc",
+        law="quadrotor_ilc",
+        dt=0.01,
+        outputs=("x", "yaw"),
+        actuators=("rotor_1",),
+        angular=(False, True),
+        tolerance=0.05,
+        t=t,
+        y_d=y_d,
+        y=y_d - e,
+        e=e,
+        u=u,
+        signals={"s": e[..., :1] * 2},
+        status="complete",
+        message="",
+        requested_iterations=3,
+        wall_time=1.23456,
+        gains={"beta": 0.5},
+        trial_path="fast:lean",
+        trial_kinds=("learn", "probe", "learn"),
+        probes={"y": e[:1]},
+        conditions={"noise": 0.1},
+        provenance={"seed": 7},
+    )
+    base.update(fields)
+    return Run(**base)
+
+
+def test_run_metrics_and_display():
+    run = _run()
+    assert run.iterations == 2 and run.extra_experiments == 1
+    np.testing.assert_allclose(run.max_error, [[0.2, 0.4], [0.03, 0.02]])
+    np.testing.assert_allclose(run.rms_error[1], np.sqrt(np.mean(run.e[1] ** 2, axis=0)))
+    np.testing.assert_allclose(run.max_input, [[2.0], [3.0]])
+    assert run.converged_at == 2
+    np.testing.assert_allclose(run.display_scale(), [1.0, 180.0 / np.pi])
+    assert run.display_units() == ["m", "deg"]
+    assert _run(status="diverged").converged_at is None
+    assert _run(status="diverging").converged_at == 2
+    assert _run(tolerance=None).converged_at is None
+    assert _run(tolerance=0.01).converged_at is None
+
+
+def test_summary_fields():
+    s = _run().summary()
+    assert s["format"] == results.FORMAT
+    assert (s["task"], s["controller"], s["law"], s["status"], s["message"]) == (
+        "qdrone/x",
+        "ilc",
+        "quadrotor_ilc",
+        "complete",
+        "",
+    )
+    assert s["iterations"] == 2 and s["requested_iterations"] == 3 and s["horizon_steps"] == 4
+    assert s["dt"] == 0.01 and s["tolerance"] == 0.05 and s["converged_at"] == 2
+    assert s["outputs"] == ["x", "yaw"] and s["actuators"] == ["rotor_1"] and s["angular"] == [False, True]
+    assert s["wall_time_s"] == 1.235 and s["gains"] == {"beta": 0.5}
+    assert s["trial_path"] == "fast:lean" and s["trial_kinds"] == ["learn", "probe", "learn"]
+    assert s["extra_experiments"] == 1
+    assert s["conditions"] == {"noise": 0.1} and s["provenance"] == {"seed": 7}
+    m = s["metrics"]
+    np.testing.assert_allclose(m["max_abs_error"], [[0.2, 0.4], [0.03, 0.02]])
+    np.testing.assert_allclose(m["max_abs_error_display"], [[0.2, np.degrees(0.4)], [0.03, np.degrees(0.02)]])
+    np.testing.assert_allclose(m["rms_error"], _run().rms_error)
+    np.testing.assert_allclose(m["rms_error_display"], _run().rms_error * [1.0, 180 / np.pi])
+    np.testing.assert_allclose(m["max_abs_input"], [[2.0], [3.0]])
+    json.dumps(results.finite_json(s))
+
+
+def test_theory_summary_compares_the_prediction_with_iteration_2():
+    assert _run().theory_summary() == {}
+    run = _run()
+    pred = run.e[1] * 2.0  # predicts twice the observed iteration-2 error
+    run.theory = {"rho": 0.5, "predicted_error": pred}
+    out = run.theory_summary()
+    assert out["rho"] == 0.5 and "predicted_error" not in out
+    first = out["first_update"]
+    np.testing.assert_allclose(first["predicted_max_abs_error"], [0.06, 0.04])
+    np.testing.assert_allclose(first["observed_max_abs_error"], [0.03, 0.02])
+    np.testing.assert_allclose(first["predicted_max_abs_error_display"], [0.06, np.degrees(0.04)])
+    np.testing.assert_allclose(first["observed_max_abs_error_display"], [0.03, np.degrees(0.02)])
+    np.testing.assert_allclose(first["relative_difference"], [1.0, 1.0])
+    np.testing.assert_allclose(first["signal_relative_difference"], [1.0, 1.0])
+    e1, e2 = np.linalg.norm(run.e[0], axis=0), np.linalg.norm(run.e[1], axis=0)
+    np.testing.assert_allclose(first["observed_contraction"], e2 / e1)
+    zero = _run()
+    zero.e = zero.e.copy()
+    zero.e[1, :, 0] = 0.0  # nothing observed on channel 0: no ratio
+    zero.theory = {"predicted_error": pred}
+    assert zero.theory_summary()["first_update"]["relative_difference"][0] is None
+    one = _run(e=_run().e[:1], u=_run().u[:1])
+    one.theory = {"predicted_error": pred}
+    assert "first_update" not in one.theory_summary()
+    wrong = _run()
+    wrong.theory = {"predicted_error": pred[:2]}
+    assert "first_update" not in wrong.theory_summary()
+
+
+@pytest.mark.parametrize("checkpoint", [False, True])
+def test_save_and_load_round_trip(tmp_path, checkpoint):
+    run = _run()
+    run.theory = {"rho": 0.5, "predicted_error": run.e[1] * 2.0}
+    path = run.save(tmp_path, checkpoint=checkpoint)
+    assert path == tmp_path / "qdrone_x__ilc.json"
+    assert path.with_suffix(".npz").is_file()
+    back = Run.load(path.with_suffix(".npz"))
+    for name in ("task", "controller", "law", "dt", "outputs", "actuators", "angular", "tolerance"):
+        assert getattr(back, name) == getattr(run, name), name
+    for name in ("status", "message", "requested_iterations", "gains", "trial_path", "trial_kinds"):
+        assert getattr(back, name) == getattr(run, name), name
+    assert back.conditions == run.conditions and back.provenance == run.provenance
+    assert back.wall_time == pytest.approx(1.235)
+    for name in ("t", "y_d", "y", "e", "u"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(run, name))
+    np.testing.assert_array_equal(back.signals["s"], run.signals["s"])
+    np.testing.assert_array_equal(back.probes["y"], run.probes["y"])
+    assert back.theory["rho"] == 0.5 and "first_update" not in back.theory
+    np.testing.assert_array_equal(back.theory["predicted_error"], run.theory["predicted_error"])
+    assert back.summary() == run.summary()
+    mode = stat.S_IMODE(os.stat(path).st_mode)
+    assert mode == results._FILE_MODE
+    assert not list(tmp_path.glob(".*.tmp"))
+    with np.load(path.with_suffix(".npz")) as data:  # compressed unless a checkpoint
+        compressed = {info.compress_type for info in data.zip.infolist()}
+    assert compressed == ({0} if checkpoint else {8})
+
+
+def test_save_with_a_stem_and_load_of_damaged_files(tmp_path):
+    run = _run()
+    path = run.save(tmp_path, stem="mine")
+    assert path.name == "mine.json"
+    npz = path.with_suffix(".npz")
+    npz.write_bytes(npz.read_bytes()[:40])  # truncated
+    with pytest.raises(DamagedRun, match=r"mine\.json/\.npz: damaged run"):
+        Run.load(path)
+    npz.unlink()
+    with pytest.raises(DamagedRun):
+        Run.load(path)
+    run.save(tmp_path, stem="mine")
+    path.write_text("{")
+    with pytest.raises(DamagedRun):
+        Run.load(path)
+    path.write_text(json.dumps({"task": "x"}))
+    with pytest.raises(DamagedRun, match="damaged"):
+        Run.load(path)
+    assert isinstance(DamagedRun(path, "x"), IlcError) and DamagedRun(path, "x").path == path
+
+
+def test_finite_json_and_write_json_never_write_nan(tmp_path):
+    data = {
+        "a": [1.0, float("nan"), np.float32(np.inf)],
+        "b": (np.array([1.0, -np.inf]), 2),
+        "c": "x",
+        "d": 3,
+    }
+    assert results.finite_json(data) == {"a": [1.0, None, None], "b": [[1.0, None], 2], "c": "x", "d": 3}
+    assert results.finite_json(np.float64(2.5)) == 2.5
+    path = tmp_path / "sub" / "d.json"
+    results.write_json(
+        path, {"x": np.float64(np.nan), "n": np.int64(3), "t": (1, 2), "arr": np.array([1, 2])}
+    )
+    text = path.read_text()
+    assert text.endswith("\n") and "NaN" not in text
+    assert json.loads(text) == {"x": None, "n": 3, "t": [1, 2], "arr": [1, 2]}
+    with pytest.raises(TypeError, match="not JSON serialisable: object"):
+        results.write_json(path, {"bad": object()})
+    assert json.loads(path.read_text())["n"] == 3, "a failed write leaves the old file"
+    assert not list(path.parent.glob(".*.tmp"))
+
+
+def test_atomic_write_leaves_nothing_on_failure(tmp_path):
+    target = tmp_path / "f.bin"
+
+    def boom(f):
+        f.write(b"half")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        results.atomic_write(target, boom)
+    assert not target.exists() and not list(tmp_path.iterdir())
+    results.atomic_write(target, lambda f: f.write(b"ok"), sync=False)
+    assert target.read_bytes() == b"ok"
+
+
+def test_output_checks(tmp_path):
+    assert results.check_directory(tmp_path / "new" / "dir") == tmp_path / "new" / "dir"
+    assert (tmp_path / "new" / "dir").is_dir() and not list((tmp_path / "new" / "dir").iterdir())
+    a_file = tmp_path / "file"
+    a_file.write_text("")
+    with pytest.raises(IlcError, match=r"^--out .*file: is a file, not a directory"):
+        results.check_directory(a_file)
+    with pytest.raises(IlcError, match=r"^--rrd .*file: is a file"):
+        results.check_directory(a_file, "--rrd")
+    with pytest.raises(IlcError, match="cannot write there"):
+        results.check_directory(a_file / "below")
+    assert results.check_file(tmp_path / "x" / "r.rrd", "--rrd") == tmp_path / "x" / "r.rrd"
+    assert (tmp_path / "x").is_dir()
+    with pytest.raises(IlcError, match=r"^--rrd .*: is a directory, not a file"):
+        results.check_file(tmp_path, "--rrd")
+    assert results.run_stem("srv02_rigid/sine", "pd") == "srv02_rigid_sine__pd"
+
+
+def test_provenance_digests_follow_the_inputs():
+    spec = ilc_mj.load_task("srv02_rigid/sine")
+    files = results.task_files(spec)
+    assert set(files) == {"tasks/srv02_rigid/defaults.toml", "tasks/srv02_rigid/sine.toml"}
+    assert all(isinstance(v, str) and len(v) == 64 for v in files.values())
+    a = results.run_inputs(spec, "pd", 10, {})
+    assert a == results.run_inputs(spec, "pd", 10, None) and len(a) == 64
+    assert a != results.run_inputs(spec, "pd", 11, {})
+    assert a != results.run_inputs(spec, "adaptive", 10, {})
+    assert a != results.run_inputs(spec, "pd", 10, {"gamma": 0.5})
+    changed = ilc_mj.load_task("srv02_rigid/sine", horizon_steps=100)
+    assert results.run_inputs(changed, "pd", 10, None) is None  # overrides not known
+    assert results.run_inputs(changed, "pd", 10, {"horizon_steps": 100}) is not None
+    p = results.provenance(spec, "pd", 10, {"gamma": 0.5})
+    assert p["task_files"] == files and p["overrides"] == {"gamma": 0.5}
+    assert p["inputs"] == results.run_inputs(spec, "pd", 10, {"gamma": 0.5})
+    assert p["ilc_mj"]["version"] and "revision" in p["ilc_mj"]
+    assert p["versions"]["python"] and "numpy" in p["versions"]
+    q = results.provenance(changed, "pd", 10)
+    assert q["overrides"] is None and q["inputs"] is None
+    measured = ilc_mj.load_task("srv02_rigid/measured")
+    assert any(k.endswith("arm_move.csv") for k in results.task_files(measured))
