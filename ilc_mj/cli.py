@@ -672,7 +672,15 @@ def _cmd_score(args) -> int:
     """``ilc-mj score LAW``: the law on every task of its plants beside the built-in
     controllers; a scorecard (:mod:`ilc_mj.bench.score`)."""
     sets = parse_set(args.set or [])
-    scoring = plan_score(args.law, _split(args.tasks), args.iterations, sets, builtin=not args.alone)
+    scoring = plan_score(
+        args.law,
+        _split(args.tasks),
+        args.iterations,
+        sets,
+        builtin=not args.alone,
+        condition_names=_split(args.conditions),
+        default_sets=True,
+    )
     if args.out:
         directory = Path(args.out)
     else:
@@ -1028,6 +1036,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_score.add_argument(
         "--alone", action="store_true", help="run the scored law only, not the built-in ones"
+    )
+    p_score.add_argument(
+        "--conditions",
+        action="append",
+        metavar="A,B",
+        help="condition sets of tasks/<plant>/conditions.toml, each on every task "
+        "(default: none on every task, and the plants' [robustness] sets on their tasks)",
     )
     p_score.add_argument("--jobs", "-j", type=int, metavar="N", help="worker processes")
     p_score.add_argument("--quiet", "-q", action="store_true", help="no progress; print only the directory")

@@ -231,14 +231,25 @@ def test_the_example_package_installs_and_scores_from_its_entry_point(tmp_path):
     )
     env = {**os.environ, "PYTHONPATH": str(target), "MUJOCO_GL": "disable"}
     cmd = [sys.executable, "-m", "ilc_mj", "score", "pq", "--tasks", "srv02_rigid/sine", "--iterations", "3"]
-    cmd += ["--set", "horizon_steps=300", "--out", str(out), "--jobs", "2", "--quiet"]
+    cmd += [
+        "--set",
+        "horizon_steps=300",
+        "--out",
+        str(out),
+        "--jobs",
+        "2",
+        "--quiet",
+        "--conditions",
+        "none,noise",
+    ]
     proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
     card = json.loads((out / "scorecard.json").read_text())
     assert card["law"] == "pq" and card["controller"] == "pq"
     assert card["origin"] == "entry point 'pq' = 'ilc_mj_example_law.law:PQPolicy' (group ilc_mj.laws)"
     assert card["plants"] == ["srv02_rigid", "srv02_flex"] and card["tasks"] == ["srv02_rigid/sine"]
-    rows = card["conditions"]["nominal"]["rows"]
+    assert list(card["conditions"]) == ["none", "noise"]
+    rows = card["conditions"]["none"]["rows"]
     variants = ["qpd", "gradient", "norm_optimal", "constrained", "inversion", "model_free"]
     assert [r["controller"] for r in rows] == ["pq", "pd", "adaptive", "adaptive_off", "p", *variants]
     mine = rows[0]
@@ -246,7 +257,8 @@ def test_the_example_package_installs_and_scores_from_its_entry_point(tmp_path):
     assert len(mine["error_floor"]) == 1 and mine["error_floor"][0] > 0
     assert "**pq (pq)**" in (out / "scorecard.md").read_text()
     # the example's feedback tracks from trial 1 and its learning lowers the error
-    saved = json.loads((out / "nominal" / "runs" / "srv02_rigid_sine__pq.json").read_text())
+    assert [r["controller"] for r in card["conditions"]["noise"]["rows"]][0] == "pq"
+    saved = json.loads((out / "none" / "runs" / "srv02_rigid_sine__pq.json").read_text())
     errors = saved["metrics"]["max_abs_error"]
     assert errors[2][0] < errors[0][0]
 

@@ -119,9 +119,22 @@ def test_a_failing_law_is_counted_and_the_command_fails(tmp_path, monkeypatch, c
     code = main([*args, "--alone", "--out", str(out), "--jobs", "1", "--quiet"])
     assert code == 1
     card = json.loads((out / score.SCORECARD_JSON).read_text())
-    (row,) = card["conditions"]["nominal"]["rows"]
+    # by default: the task as it is, and the plant's [robustness] sets on sine
+    assert list(card["conditions"]) == ["none", "noise", "encoder_noise", "nonrepetitive", "initial_state"]
+    (row,) = card["conditions"]["none"]["rows"]
     assert row["status"] == "failed" and "learning failed" in row["message"]
-    assert card["conditions"]["nominal"]["totals"][0]["failed"] == 1
+    assert card["conditions"]["none"]["totals"][0]["failed"] == 1
+    assert "encoder-level measurement noise" in (out / score.SCORECARD_MD).read_text()
     capsys.readouterr()
     assert main([*args, "--out", str(out)]) == 2  # the directory holds results already
     assert "already holds results" in capsys.readouterr().err
+
+
+def test_named_condition_sets_resolve_per_task_and_an_unknown_one_is_refused():
+    plan = score.plan_score("pd", ["srv02_rigid/sine"], 2, condition_names=["none", "noise"])
+    assert list(plan.jobs) == ["none", "noise"]
+    (mine,) = [j for j in plan.jobs["noise"] if j.controller == "pd_scored"]
+    assert mine.overrides["conditions.noise.servo_angle.std"] == 0.0015
+    assert all("conditions.noise.servo_angle.std" not in j.overrides for j in plan.jobs["none"])
+    with pytest.raises(ConfigError, match="nope: unknown condition set \\(known: none, noise"):
+        score.plan_score("pd", ["srv02_rigid/sine"], 2, condition_names=["nope"])

@@ -13,8 +13,12 @@ Every job goes through the bench machinery (:func:`ilc_mj.bench.plan.make_job`,
 :func:`ilc_mj.bench.execute.execute`): one results directory per *condition*,
 ``<out>/<condition>/`` (``summary.json``, ``runs/``, ``report.md``), and the scorecard in
 ``<out>/``. A condition is a name and the task-key overrides it lays over every task
-(:data:`NOMINAL`: the tasks as they are); :func:`plan_score` takes any mapping of them,
-so that conditions which vary the tasks plug in without a change here.
+(:data:`NOMINAL`: the tasks as they are), or a named condition set of the tasks' plants
+(``tasks/<plant>/conditions.toml``: ``noise``, ``nonrepetitive`` …), resolved per task.
+``ilc-mj score`` runs, by default, the catalogue as it is (``none``) and the plants'
+default conditions, the ``[robustness]`` sets on their tasks (:func:`default_conditions`,
+the bench report's "Robustness" section) — the scored law beside the built-in ones there
+too.
 
 Scored on each task, the same way for every controller: *converged at*, the first trial
 whose max |e| is within the task's tolerance on every channel and stays so (the task's
@@ -25,6 +29,7 @@ the run's status (complete, diverged, failed).
 
 from __future__ import annotations
 
+import dataclasses
 import fnmatch
 import math
 import re
@@ -38,7 +43,18 @@ from ilc_mj.bench.execute import Outcome, execute
 from ilc_mj.bench.layout import FINISHED, RUNS, read_summary
 from ilc_mj.bench.matrix import FLOOR_TRIALS, error_floor  # one definition, shared with the matrix
 from ilc_mj.bench.plan import Job, make_job
-from ilc_mj.config import DEFAULT_ITERATIONS, controller_overrides, load_task, task_names, task_path
+from ilc_mj.config import (
+    DEFAULT_ITERATIONS,
+    NO_CONDITIONS,
+    condition_note,
+    condition_overrides,
+    condition_sets,
+    controller_overrides,
+    load_task,
+    robustness_plan,
+    task_names,
+    task_path,
+)
 from ilc_mj.control.registry import get_law, law_names
 from ilc_mj.errors import ConfigError, IlcError
 from ilc_mj.run import metrics
@@ -66,6 +82,8 @@ class ScorePlan:
     jobs: Mapping[str, tuple[Job, ...]]
     tolerances: Mapping[str, Mapping[str, float]]  # condition -> task -> the task's tolerance
     options: Mapping[str, Any]
+    #: a named condition set's note per plant (condition -> plant -> note), as its file says
+    notes: Mapping[str, Mapping[str, str]] = dataclasses.field(default_factory=dict)
 
 
 def controller_name(law: str, taken: Sequence[str] = ()) -> str:
@@ -100,6 +118,33 @@ def _split_sets(name: str, sets: Mapping[str, Any]) -> tuple[dict[str, Any], dic
     return mine, {k: v for k, v in mine.items() if not k.startswith(own)}
 
 
+def default_conditions(plants: Sequence[str], tasks: Sequence[str]) -> dict[str, list[str]]:
+    """Returns ``ilc-mj score``'s default conditions among ``tasks``: ``none`` on all of
+    them, then each plant's ``[robustness]`` sets on its ``[robustness]`` tasks (condition
+    set name -> tasks, in plant order)."""
+    out: dict[str, list[str]] = {NO_CONDITIONS: list(tasks)}
+    for plant in plants:
+        plan = robustness_plan(plant)
+        mine = [t for t in (f"{plant}/{n}" for n in plan["tasks"]) if t in tasks]
+        for cond in plan["conditions"]:
+            if cond != NO_CONDITIONS and mine:
+                out.setdefault(cond, []).extend(t for t in mine if t not in out[cond])
+    return out
+
+
+def named_conditions(names: Sequence[str], tasks: Sequence[str]) -> dict[str, list[str]]:
+    """Returns condition set name -> the tasks among ``tasks`` whose plant has that set; a
+    set no plant of them has is a one-line error naming the known ones."""
+    out: dict[str, list[str]] = {}
+    for cond in names:
+        hits = [t for t in tasks if cond in condition_sets(t.split("/")[0])]
+        if not hits:
+            plant = tasks[0].split("/")[0] if tasks else ""
+            condition_overrides(plant, cond)  # raises, naming the known sets
+        out[cond] = hits
+    return out
+
+
 def plan_score(
     law: str,
     tasks: Sequence[str] | None = None,
@@ -107,9 +152,15 @@ def plan_score(
     sets: Mapping[str, Any] | None = None,
     conditions: Mapping[str, Mapping[str, Any]] = NOMINAL,
     builtin: bool = True,
+    condition_names: Sequence[str] | None = None,
+    default_sets: bool = False,
 ) -> ScorePlan:
     """Returns the jobs that score ``law`` on the catalogue tasks of its plants (``tasks``:
-    names or shell patterns among them), under every condition.
+    names or shell patterns among them), under every condition: ``conditions`` (name ->
+    task keys laid over every task); or ``condition_names``, named condition sets of the
+    tasks' plants, each on every task whose plant has it (:func:`named_conditions`); or,
+    with ``default_sets``, :func:`default_conditions`. A named set's keys are resolved per
+    task from its plant's conditions.toml.
 
     On each task every controller runs the same number of trials: ``iterations``, else the
     largest of the task's own learning controllers (baselines keep theirs: their trials
@@ -122,22 +173,41 @@ def plan_score(
         raise IlcError(f"unknown law {law!r} (known: {', '.join(law_names())}; or package.module:Name)")
     if not entry.plants:
         raise IlcError(f"law {law!r} declares no plants: ilc-mj score runs a law on the tasks of its plants")
-    if not conditions:
-        raise IlcError("score: no condition to run under")
     names = _tasks_of(entry.plants, tasks)
     if not names:
         raise IlcError(f"law {law!r}: the catalogue has no task of {', '.join(entry.plants)}")
+    # condition -> task -> the task keys it lays over that task
+    per_task: dict[str, dict[str, Mapping[str, Any]]] = {}
+    notes: dict[str, dict[str, str]] = {}
+    condition_tasks = (
+        named_conditions(condition_names, names)
+        if condition_names
+        else default_conditions(entry.plants, names)
+        if default_sets
+        else None
+    )
+    if condition_tasks is not None:
+        for cond, cond_tasks in condition_tasks.items():
+            chosen = [t for t in names if t in cond_tasks]
+            per_task[cond] = {t: condition_overrides(t.split("/")[0], cond) for t in chosen}
+            plants = dict.fromkeys(t.split("/")[0] for t in chosen)
+            notes[cond] = {p: condition_note(p, cond) for p in plants if cond != NO_CONDITIONS}
+    else:
+        per_task = {cond: {t: keys for t in names} for cond, keys in conditions.items()}
+    per_task = {c: v for c, v in per_task.items() if v}
+    if not per_task:
+        raise IlcError("score: no condition to run under")
     taken = {c for n in names for c in load_task(n).controllers}
     name = controller_name(law, sorted(taken))
     mine_sets, task_sets = _split_sets(name, sets or {})
     jobs: dict[str, tuple[Job, ...]] = {}
     tolerances: dict[str, dict[str, float]] = {}
-    for cond, cond_keys in conditions.items():
+    for cond, task_keys in per_task.items():
         if not re.fullmatch(r"[A-Za-z0-9_.-]+", cond):
             raise IlcError(f"score: condition name {cond!r} must be a plain file name")
         cond_jobs: list[Job] = []
         tolerances[cond] = {}
-        for task in names:
+        for task, cond_keys in task_keys.items():
             shared = {**dict(cond_keys), **task_sets}
             spec = load_task(task, **shared)
             tolerances[cond][task] = spec.tolerance
@@ -163,7 +233,7 @@ def plan_score(
         origin=entry.origin or "ilc_mj (built in)",
         plants=tuple(entry.plants),
         tasks=tuple(names),
-        conditions={c: dict(v) for c, v in conditions.items()},
+        conditions={c: _shared_keys(v) for c, v in per_task.items()},
         jobs=jobs,
         tolerances=tolerances,
         options={
@@ -172,7 +242,15 @@ def plan_score(
             "set": dict(sets or {}),
             "builtin": builtin,
         },
+        notes=notes,
     )
+
+
+def _shared_keys(task_keys: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """Returns the task keys a condition lays over every one of its tasks alike (a named
+    set's differ from plant to plant: only the keys and values all of them share)."""
+    items = [dict(v) for v in task_keys.values()]
+    return {k: v for k, v in items[0].items() if all(d.get(k, object()) == v for d in items[1:])}
 
 
 def run_score(
@@ -280,6 +358,7 @@ def scorecard(plan: ScorePlan, out: Path) -> dict[str, Any]:
             rows.append(_row(entry, run, plan.tolerances[cond][entry["task"]], plan.controller))
         conditions[cond] = {
             "overrides": dict(plan.conditions[cond]),
+            "notes": dict(plan.notes.get(cond, {})),
             "directory": cond,
             "wall_time_s": summary.get("wall_time_s"),
             "totals": _totals(rows),
@@ -363,7 +442,12 @@ def markdown(card: dict[str, Any]) -> str:
     ]
     for cond in conds:
         data = card["conditions"][cond]
-        keys = ", ".join(f"{k} = {v!r}" for k, v in data["overrides"].items()) or "the tasks as they are"
+        notes = "; ".join(f"{p}: {n}" for p, n in data.get("notes", {}).items() if n)
+        keys = (
+            notes
+            or ", ".join(f"{k} = {v!r}" for k, v in data["overrides"].items())
+            or "the tasks as they are"
+        )
         lines += ["", f"## {cond} ({keys}; `{data['directory']}/`)", ""]
         lines += totals_table(card, cond)
         header = ["task", "tolerance", "controller (law)", "trials", "converged at", "error floor", "status"]
