@@ -12,12 +12,14 @@ tests/test_properties.py``.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import copy
 import functools
 import io
 import math
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -192,7 +194,8 @@ def test_load_task_overrides_raise_only_config_errors(name, overrides):
     assert spec is None or isinstance(spec, TaskSpec)
 
 
-_TMP = Path(tempfile.mkdtemp(prefix="ilc_mj_props_"))
+_TMP = Path(tempfile.mkdtemp(prefix="ilc_mj_props_"))  # generated task and data files
+atexit.register(shutil.rmtree, _TMP, ignore_errors=True)
 
 
 @given(
