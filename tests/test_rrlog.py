@@ -18,7 +18,7 @@ P = "/srv02_rigid/sine/adaptive"
 @pytest.fixture(scope="module")
 def logged(tmp_path_factory):
     """A recording of a rigid-arm run (3 trials) and a short drone run (4 trials)."""
-    spec = ilc_mj.load_task(TASK, horizon_steps=300)
+    spec = ilc_mj.load_task(TASK, horizon_steps=rrlog.MIN_SAMPLES)  # not decimated
     env = rrlog.SceneRecorder(ilc_mj.make(spec), trials=rrlog.scene_trials(3))
     run = run_controller(spec, "adaptive", 3, env=env)
     dspec = ilc_mj.load_task(DRONE, horizon_steps=150)
@@ -57,8 +57,6 @@ def _blueprint(path):
                 v["query"] = batch.column("ViewContents:query").to_pylist()[-1]
             if "TimeAxis:view_range" in names:
                 v["time_range"] = _cell(batch, "TimeAxis:view_range")
-            if "VisibleTimeRanges:ranges" in names:
-                v["visible"] = batch.column("VisibleTimeRanges:ranges").to_pylist()[-1]
         elif path_parts[0] == "container":
             parts[path_parts[1]] = {n: _cell(batch, n) for n in names if n.startswith("ContainerBlueprint")}
         elif path_parts[0] == "time_panel":
@@ -117,7 +115,7 @@ def test_a_plot_is_one_chunk_of_columns_with_the_shown_trials_values(logged):
 
 
 def test_series_stride_decimates_long_trials_and_keeps_short_ones():
-    assert rrlog.series_stride(300, 0.002) == 1
+    assert rrlog.series_stride(rrlog.MIN_SAMPLES, 0.002) == 1
     n = 20000  # a 40 s trial at 2 ms
     m = -(-n // rrlog.series_stride(n, 0.002))
     assert rrlog.MIN_SAMPLES <= m <= rrlog.MAX_SAMPLES
@@ -156,9 +154,12 @@ def test_every_run_opens_with_its_convergence_plot_drawn(logged):
             assert shown and set(shown) <= static, "convergence data must not depend on a timeline"
         outputs = [o for o, un in zip(r.outputs, r.display_units(), strict=True) if un == units[0]]
         lines = _chunks(path, f"{prefix}/convergence/{units[0]}/lines")
-        strips = lines[0].to_record_batch().column("LineStrips2D:strips").to_pylist()[-1]
+        assert len(lines) == 1, "lines and dots: one static chunk"
+        batch = lines[0].to_record_batch()
+        strips = batch.column("LineStrips2D:strips").to_pylist()[-1]
         # a max |e| and an RMS e line of K points per output (grid and dashes have 2)
         assert sum(len(s) == r.iterations for s in strips) == 2 * len(outputs)
+        assert len(batch.column("Points2D:positions").to_pylist()[-1]) == r.iterations * len(outputs)
         labels = _chunks(path, f"{prefix}/convergence/{units[0]}/labels")
         text = labels[0].to_record_batch().column("Points2D:labels").to_pylist()[-1]
         assert any(t.startswith("tolerance ") for t in text)
@@ -199,9 +200,9 @@ def test_trials_are_coloured_apart_and_the_reference_stands_out(logged):
     assert colours[0] & 0xFF < 255, "… and translucent"
 
 
-def test_time_axes_and_ranges_span_each_run_s_own_horizon(logged):
-    """Every trial plot's x axis and visible range are its run's horizon (the drone's is
-    shorter than the arm's here), and the time panel selects the open tab's."""
+def test_time_axes_span_each_run_s_own_horizon_and_the_time_panel_the_open_tab_s(logged):
+    """Every trial plot's x axis is its run's horizon (the drone's is shorter than the
+    arm's here), and the time panel selects the horizon of the tab it opens on."""
     path, run, _, drone = logged
     views, _, panel = _blueprint(path)
     horizons = set()
@@ -213,9 +214,6 @@ def test_time_axes_and_ranges_span_each_run_s_own_horizon(logged):
         horizons.add(horizon_ns)
         for v in plots:
             assert v["time_range"] == {"start": 0, "end": horizon_ns}, v["name"]
-            (visible,) = v["visible"]
-            assert visible["timeline"] == "sim_time", v["name"]
-            assert visible["range"] == {"start": 0, "end": horizon_ns}, v["name"]
     assert len(horizons) == 2, "the two runs' horizons differ: a test that can tell them apart"
     first = round(run.t.shape[0] * run.dt * 1e9)  # the recording opens on the first run
     assert panel["TimePanelBlueprint:time_selection"] == {"min": 0, "max": first}

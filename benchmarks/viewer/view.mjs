@@ -48,6 +48,14 @@ const browser = await puppeteer.launch({
 async function main() {
   const page = await browser.newPage();
   await page.setViewport({ width, height });
+  // The viewer logs its shader compiler's debug output (thousands of console.debug lines
+  // at start-up); with a DevTools client attached (this script) each console call is
+  // serialised to it, which took a third of the page's busy time (a CPU profile of a
+  // 30-run recording: 8.9 of 22 s). A user's browser without DevTools open pays little
+  // for them: drop them before the page's code runs.
+  await page.evaluateOnNewDocument(() => {
+    console.debug = () => {};
+  });
   const warnings = [];
   page.on("console", (m) => {
     if (m.type() === "error" || m.type() === "warn") warnings.push(m.text().slice(0, 200));

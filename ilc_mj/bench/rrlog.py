@@ -34,7 +34,8 @@ with ``send_columns`` (never per step), decimated by an integer stride to about
 ``SERIES_RATE_HZ`` (between ``MIN_SAMPLES`` and ``MAX_SAMPLES`` per trial); the saved
 ``.npz`` keeps every sample and the metrics come from it. The scene is sampled by
 :class:`SceneRecorder`, an environment wrapper, at ``SCENE_RATE_HZ`` (at most
-``MAX_FRAMES`` per trial) for the trials it keeps (by default 1, 2 and the last).
+``MAX_FRAMES`` per trial) for the trials it keeps (by default 1, 2 and the last); a
+recording keeps at most ``RECORDED_FRAMES`` of them per trial.
 
 Each run's :class:`RunView` (what its tab shows, its camera) is stored in the recording
 as a property, so :func:`recording_blueprint` rebuilds the layout from the file alone
@@ -64,10 +65,11 @@ APPLICATION_ID = "ilc_mj"
 # What a recording keeps (the .npz files keep every sample): sized so that the whole
 # benchmark's recording opens in rerun's web viewer in seconds (benchmarks/view_recording.py).
 SERIES_RATE_HZ = 15.0  # recorded samples per second of trial time (decimated)
-MIN_SAMPLES = 300  # … but never fewer per trial (short trials keep more detail)
-MAX_SAMPLES = 600  # … nor more
-SCENE_RATE_HZ = 25.0  # body poses per second of trial time
+MIN_SAMPLES = 200  # … but never fewer per trial (short trials keep more detail)
+MAX_SAMPLES = 400  # … nor more (a plot of the 1600 px wide viewer is about 450 px wide)
+SCENE_RATE_HZ = 25.0  # body poses per second of trial time, sampled (the .scene.npz)
 MAX_FRAMES = 200  # … at most, per trial
+RECORDED_FRAMES = 100  # body poses per trial in a finished run's recording, at most
 #: MuJoCo geom group 3 and above hold collision-only geoms (Menagerie convention)
 VISUAL_GROUPS = (0, 1, 2)
 
@@ -888,12 +890,13 @@ class RunLogger:
         for unit, chans in _groups(self.out_units):
             base = f"{self.prefix}/convergence/{_slug(unit)}"
             for name, arch in convergence_plot(run, unit, chans, self.scale).items():
-                self.stream.log(f"{base}/{name}", arch, static=True)
+                archs = arch if isinstance(arch, list) else [arch]
+                self.stream.log(f"{base}/{name}", *archs, static=True)  # one chunk each
 
     def _log_scene(self, trial: int, poses: TrialPoses) -> None:
         g = self.geometry
         base = f"{self.prefix}/scene/trial_{trial:03d}"
-        every = max(1, -(-poses.t.shape[0] // MAX_FRAMES))
+        every = max(1, -(-poses.t.shape[0] // RECORDED_FRAMES))
         sub = TrialPoses(poses.t[::every], poses.xpos[::every], poses.xquat[::every])
         index = self._indexes(sub.t)
         for kind, geoms in _moving_geoms(g).items():
@@ -963,7 +966,7 @@ class RunLogger:
         g = self.geometry
         base = f"{self.prefix}/scene/trials"
         m = min(scene.trials[t].t.shape[0] for t in kept)
-        every = max(1, -(-m // MAX_FRAMES))
+        every = max(1, -(-m // RECORDED_FRAMES))
         subs = {
             t: TrialPoses(p.t[:m:every], p.xpos[:m:every], p.xquat[:m:every])
             for t, p in ((t, scene.trials[t]) for t in kept)
@@ -1072,8 +1075,9 @@ def convergence_plot(run: Run, unit: str, chans: Sequence[int], scale: np.ndarra
     RMS e (thin) against the iteration for output channels ``chans`` (display units), with
     decade grid lines, the tolerance (dashed), iteration ticks and, right of the box, a
     legend: each channel's last max |e|. x: iteration 1..K across ``PLOT_W``; y: log10 of
-    the value, down the screen (2D views have y down). Three entities (``lines``,
-    ``points``, ``labels``), all channels in each: a viewer loads few entities fast."""
+    the value, down the screen (2D views have y down). Two entities, all channels in each
+    (a viewer loads few entities fast): ``lines`` (the lines and the max |e| dots, one
+    static chunk) and ``labels``."""
     k = run.iterations
     mx = run.max_error[:, chans] * scale[chans]
     rms = run.rms_error[:, chans] * scale[chans]
@@ -1128,12 +1132,14 @@ def convergence_plot(run: Run, unit: str, chans: Sequence[int], scale: np.ndarra
         l_col.append(_rgba(TOLERANCE_COLOUR))
     keep = [i for i, t in enumerate(text) if t]
     return {
-        "lines": rr.LineStrips2D(strips, colors=s_col, radii=s_rad),
-        "points": rr.Points2D(
-            np.concatenate([xy(it, mx[:, j]) for j in range(len(chans))]),
-            colors=[c for c in colours for _ in it],
-            radii=[-3.0],
-        ),
+        "lines": [
+            rr.LineStrips2D(strips, colors=s_col, radii=s_rad),
+            rr.Points2D(
+                np.concatenate([xy(it, mx[:, j]) for j in range(len(chans))]),
+                colors=[c for c in colours for _ in it],
+                radii=[-3.0],
+            ),
+        ],
         "labels": rr.Points2D(
             [at[i] for i in keep],
             colors=[l_col[i] for i in keep],
@@ -1304,8 +1310,9 @@ def run_container(view: RunView, name: str | None = None) -> rrb.Container:
             origin=p,
             contents=contents,
             name=title,
+            # The x axis alone: its data spans the horizon anyway, and a view's visible
+            # time range would be one more blueprint entity per plot (a thousand in a bench).
             axis_x=_time_axis(view.horizon),
-            time_ranges=rrb.VisibleTimeRange("sim_time", _horizon_range(view.horizon)),
         )
 
     right: list[Any] = []
