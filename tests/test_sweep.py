@@ -313,3 +313,18 @@ def test_members_dealt_to_lockstep_groups_equal_their_runs_alone():
     members = [Member(s, "pd", TRIALS) for s in specs]
     for member, run in zip(members, run_batch(members, groups=2), strict=True):
         assert_same_run(run, run_controller(member.spec, "pd", TRIALS))
+
+
+def test_a_batch_too_large_for_one_call_is_played_in_several(monkeypatch):
+    import ilc_mj.run.batch as batch
+
+    spec = short()
+    model = ilc_mj.make(spec).physics.model.ptr
+    width = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS) + model.nsensordata
+    one_roll = 8 * (HORIZON * 2 + 1) * width  # a trial's states and sensors (2 substeps, 1 extra)
+    monkeypatch.setattr(batch, "MAX_CALL_BYTES", one_roll)
+    lockstep = LockstepRollout()
+    runs = run_batch([Member(spec, "pd", 2)] * 3, lockstep=lockstep)
+    assert lockstep.calls == 2 * 3 and lockstep.rolls == 2 * 3
+    for run in runs:
+        assert_same_run(run, run_controller(spec, "pd", 2))

@@ -49,6 +49,9 @@ from ilc_mj.run.results import Run
 from ilc_mj.run.runner import run_controller
 
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
+#: the most bytes of states and sensors one batched call records: a larger batch (long
+#: trials: the flexible link's 80000 physics steps) is played in several calls
+MAX_CALL_BYTES = 256 * 2**20
 
 
 def feedforward(spec, controller: str) -> bool:
@@ -157,11 +160,15 @@ class LockstepRollout:
             key = (kw["control_spec"], kw["nstep"], control.shape[2], kw["state"].shape[2])
             groups.setdefault(key, []).append(r)
         for group in groups.values():
-            try:
-                self._play(group)
-            except BaseException as err:  # noqa: BLE001 - each member raises it in its thread
-                for r in group:
-                    r.error = err
+            kw = group[0].kwargs
+            per_roll = 8 * (int(kw["nstep"]) + 1) * (kw["state"].shape[2] + kw["sensordata"].shape[2])
+            size = max(1, MAX_CALL_BYTES // per_roll)
+            for part in (group[i : i + size] for i in range(0, len(group), size)):
+                try:
+                    self._play(part)
+                except BaseException as err:  # noqa: BLE001 - each member raises it in its thread
+                    for r in part:
+                        r.error = err
         for r in batch:
             r.done = True
         self._cv.notify_all()
