@@ -253,3 +253,50 @@ def test_provenance_digests_follow_the_inputs():
     assert q["overrides"] is None and q["inputs"] is None
     measured = ilc_mj.load_task("srv02_rigid/measured")
     assert any(k.endswith("arm_move.csv") for k in results.task_files(measured))
+
+
+def test_umask_is_read_without_changing_it_and_files_get_its_mode(tmp_path):
+    old = os.umask(0o027)
+    try:
+        assert results._umask() == 0o027
+        assert results._umask() == 0o027, "reading it leaves it as it was"
+    finally:
+        os.umask(old)
+    assert results._FILE_MODE == 0o666 & ~old
+
+
+def test_output_checks_on_existing_and_unwritable_places(tmp_path):
+    assert results.check_directory(tmp_path) == tmp_path  # exists already: fine
+    assert not list(tmp_path.iterdir()), "the write probe is removed"
+    a_file = tmp_path / "file"
+    a_file.write_text("")
+    with pytest.raises(IlcError, match=r"^--out .*below: cannot write there: Not a directory$"):
+        results.check_directory(a_file / "below")
+    with pytest.raises(IlcError, match=r"^--rrd .*: cannot write there"):
+        results.check_file(a_file / "below" / "r.rrd", "--rrd")
+
+
+def test_git_runs_in_the_package_directory():
+    assert results._git("--version").startswith("git version")
+    rev = results.project_revision()
+    assert set(rev) == {"version", "revision", "dirty"}
+    if rev["revision"] is not None:  # a run from the project's own checkout
+        assert len(rev["revision"]) == 40 and isinstance(rev["dirty"], bool)
+    else:
+        assert rev["dirty"] is None
+
+
+def test_a_data_file_outside_the_catalogue_is_named_by_its_path(tmp_path):
+    data = tmp_path / "move.csv"
+    data.write_text("t,y\n" + "".join(f"{k * 0.1!r},{k * 0.01!r}\n" for k in range(8)))
+    task = tmp_path / "mine.toml"
+    task.write_text(
+        'plant = "srv02_rigid"\ncontrol_timestep = 0.002\nhorizon_steps = 10\ntolerance_deg = 1.0\n'
+        '[reference.servo_angle]\ntype = "samples"\nfile = "move.csv"\ncolumn = "y"\n'
+    )
+    spec = ilc_mj.load_task(task)
+    files = results.task_files(spec)
+    assert files[str(data)] == results.file_digest(data)
+    assert files[str(task)] == results.file_digest(task)
+    data.unlink()  # removed since the task was loaded
+    assert results.task_files(spec)[str(data)] is None
