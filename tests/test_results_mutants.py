@@ -4,6 +4,7 @@ files, atomic writes, JSON without NaN, the output checks and the provenance dig
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import stat
@@ -300,3 +301,21 @@ def test_a_data_file_outside_the_catalogue_is_named_by_its_path(tmp_path):
     assert files[str(task)] == results.file_digest(task)
     data.unlink()  # removed since the task was loaded
     assert results.task_files(spec)[str(data)] is None
+
+
+def test_the_inputs_digest_is_stable_and_order_free():
+    """``--resume`` compares the digest of a saved run with a new one: it must not depend on
+    the order overrides were given in nor on their numpy types, and keeps its definition
+    (sha256 of the sorted JSON of files, overrides, iterations, controller and law)."""
+    spec = ilc_mj.load_task("srv02_rigid/sine")
+    a = results.run_inputs(spec, "pd", 10, {"gamma": 0.5, "horizon_steps": 100})
+    assert a == results.run_inputs(spec, "pd", 10, {"horizon_steps": 100, "gamma": 0.5})
+    assert a == results.run_inputs(spec, "pd", 10, {"gamma": np.float64(0.5), "horizon_steps": np.int64(100)})
+    data = {
+        "files": results.task_files(spec),
+        "overrides": {"gamma": 0.5, "horizon_steps": 100},
+        "iterations": 10,
+        "controller": "pd",
+        "law": "pd",
+    }
+    assert a == hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
