@@ -319,3 +319,18 @@ def test_the_inputs_digest_is_stable_and_order_free():
         "law": "pd",
     }
     assert a == hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+def test_a_save_is_synced_to_disk_and_a_checkpoint_is_not(tmp_path, monkeypatch):
+    """A run saved at the end survives a power cut (both files fsync'ed before the
+    rename); the per-trial checkpoint, replaced by the next one, skips the fsync."""
+    synced = []
+    real = os.fsync
+    monkeypatch.setattr(results.os, "fsync", lambda fd: synced.append(fd) or real(fd))
+    _run().save(tmp_path / "final")
+    assert len(synced) == 2
+    synced.clear()
+    _run().save(tmp_path / "checkpoint", checkpoint=True)
+    assert synced == []
+    results.atomic_write(tmp_path / "x", lambda f: f.write(b"1"))
+    assert len(synced) == 1
