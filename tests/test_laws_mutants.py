@@ -8,8 +8,11 @@ import math
 
 import numpy as np
 import pytest
+from scipy import signal
 
-from ilc_mj.control.laws import classic, deadzone, flexible, hierarchical
+from ilc_mj.control import lifted
+from ilc_mj.control.laws import classic, deadzone, flexible, hierarchical, variants
+from ilc_mj.control.lifted import LinearSystem
 
 # --- classic (eqs. 2.4, 3.29, 3.45–3.49, 2.33/2.44) --------------------------------------
 
@@ -314,3 +317,58 @@ def test_the_deadzone_inverses_compute_in_double_precision():
     np.testing.assert_array_equal(
         deadzone.smooth_inverse(u32, xi, 0.3), deadzone.smooth_inverse(u64, xi, 0.3)
     )
+
+
+# --- the literature's variants (laws/variants.py) -----------------------------------------
+
+G2 = np.array([[1.0, 0.0], [1.0, 1.0]])  # a 2-sample lifted plant
+
+
+def test_inversion_on_a_dense_model_with_regularisation():
+    # (GᵀG + εI)⁻¹Gᵀe with ε = 1, e = [1, 1]: [[3, 1], [1, 2]]⁻¹ [2, 1] = [0.6, 0.2]
+    u, e = np.array([[2.0], [2.0]]), np.array([[1.0], [1.0]])
+    np.testing.assert_allclose(variants.inversion_update(u, e, G2, 0.5, 1.0), [[2.3], [2.1]], rtol=1e-12)
+    with pytest.raises(ValueError, match="eps -1.0 must be >= 0"):
+        variants.inversion_update(u, e, G2, 1.0, -1.0)
+
+
+def _mimo(n_steps=6):
+    rng = np.random.default_rng(3)
+    a = 0.5 * rng.standard_normal((2, 2)) / 2
+    return LinearSystem(
+        a, rng.standard_normal((2, 2)), rng.standard_normal((2, 2)), 0.1 * rng.standard_normal((2, 2))
+    ), n_steps
+
+
+def test_norm_optimal_riccati_equals_the_lifted_solution_with_two_inputs():
+    """The Riccati recursion solves the same problem as the lifted matrices, also for an
+    LTI and an LTV system with two inputs and outputs, with the S term."""
+    system, n = _mimo()
+    rng = np.random.default_rng(4)
+    u, e = rng.standard_normal((n, 2)), rng.standard_normal((n, 2))
+    g = lifted.lifted(system, n)
+    for q, r, s in ((1.0, 0.1, 0.0), (2.0, 0.5, 0.3)):
+        dense = variants.norm_optimal_update(u, e, g, q, r, s)
+        np.testing.assert_allclose(
+            variants.norm_optimal_update(u, e, system, q, r, s), dense, rtol=1e-9, atol=1e-12
+        )
+    ltv = LinearSystem(*(np.repeat(x[None], n, axis=0) for x in (system.a, system.b, system.c, system.d)))
+    np.testing.assert_allclose(
+        variants.norm_optimal_update(u, e, ltv, 2.0, 0.5, 0.3),
+        variants.norm_optimal_update(u, e, g, 2.0, 0.5, 0.3),
+        rtol=1e-9,
+        atol=1e-12,
+    )
+
+
+def test_frequency_response_is_scipy_s():
+    system, _ = _mimo()
+    freqs, dt = np.array([0.0, 1.0, 7.5, 20.0]), 0.01
+    out = variants.frequency_response(system, freqs, dt)
+    for i in range(2):  # scipy: one input and one output at a time
+        for j in range(2):
+            sys_ij = signal.dlti(
+                system.a, system.b[:, j : j + 1], system.c[i : i + 1], system.d[i : i + 1, j : j + 1], dt=dt
+            )
+            _, h = signal.dfreqresp(sys_ij, w=2 * np.pi * freqs * dt)
+            np.testing.assert_allclose(out[:, i, j], h, rtol=1e-10)
