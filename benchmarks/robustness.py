@@ -3,8 +3,10 @@ measured through the bench machinery (one process pool for every run):
 
 1. ``srv02_rigid/sine`` under measurement noise: each law's error floor (the mean of the
    last 3 trials' max |e|, on the plant's noise-free error) against the noise level, for
-   noise on θ (in encoder counts, 2π/4096 rad) and, separately, white noise on the measured
-   rate ẏ (rad/s); the figure ``noise_floor.png``, and the Q-filtered law's (qpd) floor over
+   noise on θ (in encoder counts, 2π/4096 rad) with a clean rate sensor, the same noise on θ
+   with ẏ computed from the noisy θ (``rate = "difference"``: a velocity estimated from the
+   encoder, as on the real rig), and white noise on the measured rate ẏ alone (rad/s); the
+   figure ``noise_floor.png``, and the Q-filtered law's (qpd) floor over
    the PD-type's at the ``noise`` set (one count on θ) and at each level.
 2. ``qdrone/x`` with the wind ±30 % in amplitude per trial (condition set
    ``nonrepetitive``): each controller's floor beside the learning-off baseline
@@ -12,12 +14,13 @@ measured through the bench machinery (one process pool for every run):
 3. ``srv02_rigid/sine`` with an initial-state error per trial (set ``initial_state``):
    which laws keep converging, and their floors.
 
-Every law runs the same number of trials in part 1 (``--iterations``, default 12, the
-PD-type's count on this task); parts 2 and 3 run each controller's own. Writes
+Every law runs the same number of trials in part 1 (``--iterations``, default 20: the
+PD-type law needs 10–12 to converge on this task, so its floor is read after it has);
+parts 2 and 3 run each controller's own. Writes
 ``robustness.md``, ``robustness.json`` and ``noise_floor.png`` into ``--out`` (default
 ``results/robustness-<time>``) beside the runs, and prints the tables::
 
-    .venv/bin/python benchmarks/robustness.py [--iterations 12] [--jobs N] [--out DIR]
+    .venv/bin/python benchmarks/robustness.py [--iterations 20] [--jobs N] [--out DIR]
 """
 
 from __future__ import annotations
@@ -71,6 +74,14 @@ def plan_jobs(iterations: int) -> list:
             jobs.append(
                 dataclasses.replace(make_job(ARM, law, iterations, keys), condition=_label("theta", n))
             )
+        for n in THETA_COUNTS[1:]:
+            keys = {
+                "conditions.noise.servo_angle.std": n * count,
+                "conditions.noise.servo_angle.rate": "difference",
+            }
+            jobs.append(
+                dataclasses.replace(make_job(ARM, law, iterations, keys), condition=_label("encoder", n))
+            )
         for s in RATE_STD[1:]:
             keys = {"conditions.noise.servo_angle.rate_std": s}
             jobs.append(
@@ -102,19 +113,27 @@ def _floor(c: dict | None) -> float:
 
 def noise_figure(cells: dict, path: Path) -> Path:
     """Draws each law's error floor against the noise level: θ noise (counts), ẏ noise."""
-    fig = Figure(figsize=(10.0, 4.0), dpi=figs.DPI)
+    fig = Figure(figsize=(14.0, 4.2), dpi=figs.DPI)
     FigureCanvasAgg(fig)
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.14, top=0.88, wspace=0.25)
-    ax_t, ax_r = fig.subplots(1, 2)
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.14, top=0.86, wspace=0.25)
+    ax_t, ax_e, ax_r = fig.subplots(1, 3)
     for j, law in enumerate(NOISE_LAWS):
         colour = figs.VARIANT_COLOURS[j % len(figs.VARIANT_COLOURS)]
         theta = [_floor(cells.get((_label("theta", n), law))) for n in THETA_COUNTS]
+        enc = [theta[0]] + [_floor(cells.get((_label("encoder", n), law))) for n in THETA_COUNTS[1:]]
         rate = [theta[0]] + [_floor(cells.get((_label("rate", s), law))) for s in RATE_STD[1:]]
         ax_t.semilogy(THETA_COUNTS, theta, marker="o", color=colour, label=law)
+        ax_e.semilogy(THETA_COUNTS, enc, marker="o", color=colour, label=law)
         ax_r.semilogy(RATE_STD, rate, marker="o", color=colour, label=law)
     ax_t.set_xlabel("σ of the noise on θ [encoder counts, 2π/4096 rad]")
+    ax_e.set_xlabel("σ of the noise on θ [encoder counts]; ẏ differenced from θ")
     ax_r.set_xlabel("σ of white noise on the measured rate ẏ [rad/s]")
-    for ax, what in ((ax_t, "noise on θ (ẏ clean)"), (ax_r, "noise on ẏ (θ clean)")):
+    panels = (
+        (ax_t, "noise on θ (ẏ a clean sensor)"),
+        (ax_e, "noise on θ, ẏ from the noisy θ"),
+        (ax_r, "noise on ẏ (θ clean)"),
+    )
+    for ax, what in panels:
         ax.set_ylabel("error floor [°] (mean max |e|, last 3 trials)")
         ax.set_title(f"{ARM}: {what}", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
@@ -131,7 +150,7 @@ def _md(header: list[str], rows: list[list[str]]) -> list[str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--iterations", "-k", type=int, default=12, help="trials per law in part 1")
+    parser.add_argument("--iterations", "-k", type=int, default=20, help="trials per law in part 1")
     parser.add_argument("--jobs", "-j", type=int, help="worker processes (default: the cores)")
     parser.add_argument("--out", type=Path, help="results directory")
     args = parser.parse_args()
@@ -157,6 +176,7 @@ def main() -> None:
     header = ["noise", *NOISE_LAWS, "qpd / pd"]
     rows = []
     levels = [("θ", n, _label("theta", n), "counts") for n in THETA_COUNTS]
+    levels += [("θ, ẏ from θ:", n, _label("encoder", n), "counts") for n in THETA_COUNTS[1:]]
     levels += [("ẏ", s, _label("rate", s), "rad/s") for s in RATE_STD[1:]]
     for what, level, label, unit in levels:
         floors = [_floor(cells.get((label, law))) for law in NOISE_LAWS]

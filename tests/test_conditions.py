@@ -22,7 +22,7 @@ TRIALS = 3  # the third trial runs on what the policy learned from two noisy one
 ARM = {
     "noise": {"noise.servo_angle.std": 0.0015, "noise.servo_angle.rate_std": 0.02},
     "coloured_noise": {"noise.servo_angle.std": 0.002, "noise.servo_angle.bandwidth_hz": 20.0},
-    "encoder_noise": {"noise.servo_angle.std": 0.0015, "noise.servo_angle.rate": "difference"},
+    "encoder": {"noise.servo_angle.std": 0.0015, "noise.servo_angle.rate": "difference"},
     "disturbances": {"disturbances.amplitude": 0.3, "disturbances.delay": 0.2},
     "random_signals": {"random_input.servo_voltage.std": 0.1, "random_input.servo_voltage.bandwidth_hz": 2.0,
                        "random_force.bar": 0.02},
@@ -176,7 +176,7 @@ def test_noise_has_its_std_and_its_band():
 
 
 def test_a_differenced_rate_carries_the_backward_difference_of_the_outputs_noise():
-    spec = load_task("srv02_rigid/sine", **{f"conditions.{k}": v for k, v in ARM["encoder_noise"].items()})
+    spec = load_task("srv02_rigid/sine", **{f"conditions.{k}": v for k, v in ARM["encoder"].items()})
     draw = trial_draw(spec, 1)
     n, dt = spec.horizon_steps + 1, spec.control_timestep
     assert draw.noise.shape == draw.noise_rate.shape == (n, 1)

@@ -120,7 +120,7 @@ def test_a_failing_law_is_counted_and_the_command_fails(tmp_path, monkeypatch, c
     assert code == 1
     card = json.loads((out / score.SCORECARD_JSON).read_text())
     # by default: the task as it is, and the plant's [robustness] sets on sine
-    assert list(card["conditions"]) == ["none", "noise", "encoder_noise", "nonrepetitive", "initial_state"]
+    assert list(card["conditions"]) == ["none", "noise", "theta_noise", "nonrepetitive", "initial_state"]
     (row,) = card["conditions"]["none"]["rows"]
     assert row["status"] == "failed" and "learning failed" in row["message"]
     assert card["conditions"]["none"]["totals"][0]["failed"] == 1
