@@ -8,12 +8,19 @@ process's CPU time (``time.process_time``: every thread, so rerun's own encoder 
 writer threads count) — robust when other work shares the cores — and wall time.
 
 * plain:  ``run_controller`` alone;
-* live:   the scene recorder plus logging every trial as it ends into an ``.rrd``
-          (what ``ilc-mj run --rrd FILE`` does);
-* bench:  the scene recorder, saving the scene, then logging the finished run from memory
-          into an ``.rrd`` (what ``ilc-mj bench`` does per run).
+* live:   what ``ilc-mj run --rrd FILE`` does: the scene recorder on every trial, the
+          finished run logged into the ``.rrd`` when it closes;
+* bench:  the scene recorder on trials 1, 2 and the last, saving the scene, then logging
+          the finished run from memory into an ``.rrd`` (what ``ilc-mj bench`` does per run);
+* stream: every trial logged as it ends (what ``--spawn`` / ``--connect`` send a viewer),
+          into a file here; shown, not part of the target.
 
-Target (the issue): ratio ≤ 1.10.
+Where the cost was (3.06× live, 1.25× bench): a trial the scene recorder watched left the
+fast path's rollout for its per-step loop (2.5× slower on a feed-forward law), and the live
+path logged every trial (a few ms each, against a 20 ms trial). Now the recorder takes the
+rollout's states (``SceneRecorder.after_rollout``) and a file gets the run once, at close.
+
+Target (the issue): ratio ≤ 1.10 (live and bench).
 """
 
 from __future__ import annotations
@@ -38,6 +45,12 @@ def plain(spec, controller: str, iterations: int, tmp: Path) -> None:
 
 def live(spec, controller: str, iterations: int, tmp: Path) -> None:
     logger = rrlog.LiveRun(spec, controller, path=tmp / "live.rrd")
+    run = run_controller(spec, controller, iterations, on_trial=logger.on_trial, env=logger.env)
+    logger.close(run)
+
+
+def stream(spec, controller: str, iterations: int, tmp: Path) -> None:
+    logger = rrlog.LiveRun(spec, controller, path=tmp / "stream.rrd", per_trial=True)
     run = run_controller(spec, controller, iterations, on_trial=logger.on_trial, env=logger.env)
     logger.close(run)
 
@@ -70,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     wall: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(args.repeat):  # interleaved, so drift hits every variant alike
-            for name, fn in (("plain", plain), ("live", live), ("bench", bench)):
+            for name, fn in (("plain", plain), ("live", live), ("bench", bench), ("stream", stream)):
                 c, w = timed(fn, spec, args.controller, iterations, Path(tmp))
                 cpu[name] = min(cpu.get(name, float("inf")), c)
                 wall[name] = min(wall.get(name, float("inf")), w)

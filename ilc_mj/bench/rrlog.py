@@ -478,6 +478,13 @@ def run_view(run: Run, shown: Sequence[int] | None = None, scene: Scene | None =
     )
 
 
+def finished_view(run: Run, scene: Scene | None, order: int, shown: Sequence[int] | None = None) -> RunView:
+    """The :class:`RunView` of a finished run as :meth:`RunLogger.log_run` logs it: trials
+    ``shown`` (default 1, 2 and the last) merged into one entity per plot."""
+    shown = tuple(t for t in (shown or scene_trials(run.iterations)) if t <= run.iterations)
+    return replace(run_view(run, shown, scene, order=order), merged=True)
+
+
 # --- scene framing ---------------------------------------------------------------------------
 
 
@@ -560,10 +567,12 @@ class Recording:
 
     Closing sends the blueprint of every run logged through a :class:`RunLogger` (from
     their :class:`RunView`, cameras included); ``blueprint`` is what a viewer shows until
-    then. A file gets only the final blueprint, and gets it *first*: the data is logged to
-    a scratch file and copied after the blueprint when the recording closes, so a viewer
-    opening the file lays out the views before the data arrives (without a blueprint it
-    would run its view heuristics on every entity as it loads: minutes for a bench).
+    then. A file gets only the final blueprint, and gets it *first*, so a viewer opening
+    the file lays out the views before the data arrives (without a blueprint it would run
+    its view heuristics on every entity as it loads: minutes for a bench): ``final=True``
+    says ``blueprint`` is that one (:func:`write_recording` knows every run and scene
+    beforehand), else the data is logged to a scratch file and copied after the blueprint
+    when the recording closes.
     """
 
     def __init__(
@@ -574,6 +583,7 @@ class Recording:
         spawn: bool = False,
         connect: str | None = None,
         blueprint: rrb.Blueprint | None = None,
+        final: bool = False,
     ):
         if sum([path is not None, spawn, connect is not None]) != 1:
             raise ValueError("Recording: give exactly one of path, spawn, connect")
@@ -588,7 +598,12 @@ class Recording:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
             self._data = self.path.with_name(f".{self.path.name}.{os.getpid()}.data.tmp")
-            self.stream.save(self._data)
+            self._final = final and blueprint is not None
+            # a final blueprint goes first now; else the data waits in a scratch file
+            if self._final:
+                self.stream.save(self._tmp, default_blueprint=blueprint)
+            else:
+                self.stream.save(self._data)
         elif spawn:
             self.stream.spawn(default_blueprint=blueprint)
         else:
@@ -605,7 +620,7 @@ class Recording:
         final = None
         try:
             views = list(_VIEWS.pop(self.stream, {}).values())
-            final = blueprint_of(views) if views else self._blueprint
+            final = blueprint_of(views) if views and not getattr(self, "_final", False) else self._blueprint
             if views and keep:
                 # One property holds every run's view: recording_blueprint() reads it back.
                 text = json.dumps([json.loads(v.to_json()) for v in views])
@@ -618,6 +633,9 @@ class Recording:
         if self._tmp is None:
             return None
         try:
+            if keep and self._final:  # written in order already
+                os.replace(self._tmp, self.path)
+                return self.path
             if keep:
                 out = rr.RecordingStream(
                     APPLICATION_ID, recording_id=self.recording_id, send_properties=False
@@ -956,8 +974,7 @@ class RunLogger:
         self.log_convergence(run)
         self.log_info(run)
         views = _VIEWS.setdefault(self.stream, {})
-        view = run_view(run, shown, scene if self.geometry is not None else None, order=len(views))
-        self.log_view(replace(view, merged=True))
+        self.log_view(finished_view(run, scene if self.geometry is not None else None, len(views), shown))
 
     def _log_scene_trials(self, scene: Scene, kept: Sequence[int], shown: Sequence[int]) -> None:
         """The shown trials' bodies in one entity per shape type (``scene/trials/<shape>``,
@@ -1534,10 +1551,11 @@ def write_recording(
     (``spawn``) or the gRPC address ``connect`` (None returned). A viewer is sent the
     layout of every run before their data (a file gets its final one first anyway)."""
     sink = {"spawn": True} if spawn else {"connect": connect} if connect is not None else {}
-    initial = None
     if sink:
         initial = blueprint([r for r, _ in runs], scene=any(s is not None for _, s in runs))
-    with Recording(recording_id, path=path, blueprint=initial, **sink) as rec:
+    else:  # the scenes are known: the file's one blueprint, first (no scratch copy)
+        initial = blueprint_of([finished_view(r, s, i) for i, (r, s) in enumerate(runs)])
+    with Recording(recording_id, path=path, blueprint=initial, final=not sink, **sink) as rec:
         for run, scene in runs:
             RunLogger(rec.stream, run, None if scene is None else scene.geometry).log_run(run, scene)
     return None if path is None else Path(path)
