@@ -237,6 +237,16 @@ def scene_trials(iterations: int) -> tuple[int, ...]:
     return tuple(sorted({i for i in (1, 2, iterations) if 1 <= i <= iterations}))
 
 
+@dataclass(frozen=True)
+class _States:
+    """Physics states (``mj_getState`` of ``spec``) of a trial's sampled steps, whose poses
+    are not worked out yet (:meth:`SceneRecorder.after_rollout`)."""
+
+    model: Any
+    spec: Any
+    rows: np.ndarray  # (M, nstate)
+
+
 class SceneRecorder:
     """Wraps a dm_control environment and samples the body poses of chosen trials.
 
@@ -257,7 +267,7 @@ class SceneRecorder:
         self.trial = 0
         self._k = 0
         self._samples: list[tuple[float, np.ndarray, np.ndarray]] = []
-        self._done: dict[int, TrialPoses] = {}
+        self._done: dict[int, TrialPoses | list] = {}  # a finished trial: its samples, stacked when asked
         # dm_control's final step of a trial (its episode ends there: not sampled)
         self._last = env.task.spec.horizon_steps - 1 if hasattr(env, "task") else -1
         self._scratch: tuple[Any, Any] | None = None  # (MjModel, MjData) for after_rollout
@@ -270,16 +280,39 @@ class SceneRecorder:
         ids = self.geometry.bodies
         self._samples.append((float(data.time), np.array(data.xpos[ids]), np.array(data.xquat[ids])))
 
-    def _current(self) -> TrialPoses | None:
-        if not self._samples:
+    def _poses(self, samples: list) -> TrialPoses | None:
+        """Stacks a trial's samples: (t, xpos, xquat) read after a step, or a rollout's
+        states, whose poses are worked out only now (``mj_kinematics`` into a scratch
+        ``MjData``): most trials of a live run are never shown."""
+        rows = []
+        for sample in samples:
+            if not isinstance(sample, _States):
+                rows.append(sample)
+                continue
+            if self._scratch is None or self._scratch[0] is not sample.model:
+                self._scratch = (sample.model, mujoco.MjData(sample.model))
+            data, ids = self._scratch[1], self.geometry.bodies
+            for state in sample.rows:
+                mujoco.mj_setState(sample.model, data, state, sample.spec)
+                mujoco.mj_kinematics(sample.model, data)
+                rows.append((float(data.time), np.array(data.xpos[ids]), np.array(data.xquat[ids])))
+        if not rows:
             return None
-        t, xpos, xquat = zip(*self._samples, strict=True)
+        t, xpos, xquat = zip(*rows, strict=True)
         return TrialPoses(np.array(t), np.stack(xpos), np.stack(xquat))
 
+    def _current(self) -> TrialPoses | None:
+        return self._poses(self._samples)
+
+    def _finished(self, trial: int) -> TrialPoses | None:
+        done = self._done.get(trial)
+        if isinstance(done, list):  # stacked once, when first asked for
+            done = self._done[trial] = self._poses(done)
+        return done
+
     def reset(self):
-        current = self._current()
-        if current is not None:
-            self._done[self.trial] = current
+        if self._samples:
+            self._done[self.trial] = self._samples
         self._samples = []
         self.trial += 1
         self._k = 0
@@ -313,31 +346,25 @@ class SceneRecorder:
     def after_rollout(self, model, states: np.ndarray, spec) -> None:
         """Samples a trial the runner's fast path played in one ``mujoco.rollout``:
         ``states`` (N, nstate) is the physics state (``mj_getState`` of ``spec``) after each
-        control step. The poses are those :meth:`after_step` reads after the same steps
-        (``mj_kinematics`` of the same state, into a scratch ``MjData``), so the trial
-        keeps the rollout instead of the per-step loop."""
+        control step. The states of the steps :meth:`after_step` would sample are kept;
+        their poses (``mj_kinematics`` of the same states: the same numbers) are worked out
+        when asked for, so the trial keeps the rollout instead of the per-step loop."""
         if not self._recording():
             self._k += states.shape[0]
             return
-        if self._scratch is None or self._scratch[0] is not model:
-            self._scratch = (model, mujoco.MjData(model))
-        data, ids = self._scratch[1], self.geometry.bodies
-        last = self._last
-        for j in range(self.stride - 1 - self._k % self.stride, states.shape[0], self.stride):
-            if self._k + j == last:
-                break  # dm_control's final step: after_step does not sample it either
-            mujoco.mj_setState(model, data, states[j], spec)
-            mujoco.mj_kinematics(model, data)
-            self._samples.append((float(data.time), np.array(data.xpos[ids]), np.array(data.xquat[ids])))
+        rows = np.arange(self.stride - 1 - self._k % self.stride, states.shape[0], self.stride)
+        rows = rows[self._k + rows != self._last]  # dm_control's final step: not sampled either
+        self._samples.append(_States(model, spec, np.array(states[rows])))
         self._k += states.shape[0]
 
     def poses(self, trial: int) -> TrialPoses | None:
         """Returns the poses of ``trial`` if it was kept (the running trial included)."""
-        return self._current() if trial == self.trial else self._done.get(trial)
+        return self._current() if trial == self.trial else self._finished(trial)
 
     def scene(self) -> Scene:
         """Returns the geometry and the poses of every kept trial so far."""
-        trials = dict(self._done)
+        trials = {i: self._finished(i) for i in list(self._done)}
+        trials = {i: p for i, p in trials.items() if p is not None}
         current = self._current()
         if current is not None:
             trials[self.trial] = current
@@ -1488,13 +1515,15 @@ class LiveRun:
     ):
         self.env = SceneRecorder(make(spec), trials=None)
         self.task, self.controller = spec.name, controller
-        self.recording = Recording(
-            recording_id or f"{spec.name}/{controller}", path=path, spawn=spawn, connect=connect
-        )
+        self.recording_id = recording_id or f"{spec.name}/{controller}"
         self.logger: RunLogger | None = None
         self.logged = 0
         # ``per_trial``: log each trial as it ends (default: for a viewer, not for a file)
         self.deferred = not per_trial if per_trial is not None else path is not None
+        self.sink: dict[str, Any] = {"path": path, "spawn": spawn, "connect": connect}
+        self.recording: Recording | None = None  # deferred: written at close by write_recording
+        if not self.deferred:
+            self.recording = Recording(self.recording_id, path=path, spawn=spawn, connect=connect)
 
     def _shown(self, iterations: int) -> tuple[int, ...]:
         return scene_trials(iterations)
@@ -1526,12 +1555,17 @@ class LiveRun:
     def close(self, run: Run | None = None, keep: bool = True) -> Path | None:
         """Logs the run's summary (a file: the whole run) and closes the recording;
         returns the ``.rrd`` path."""
-        if run is not None and self.deferred:
+        if self.recording is None:  # deferred: the finished run, as a bench writes it
+            if run is None or not keep:
+                return None
             scene = self.env.scene()
             shown = scene_trials(run.iterations)
             kept = Scene(scene.geometry, {i: p for i, p in scene.trials.items() if i in shown})
-            RunLogger(self.recording.stream, run, scene.geometry).log_run(run, kept)
-        elif run is not None:
+            sink = self.sink
+            return write_recording(
+                sink["path"], [(run, kept)], self.recording_id, spawn=sink["spawn"], connect=sink["connect"]
+            )
+        if run is not None:
             if self.logger is None:
                 self.logger = RunLogger(self.recording.stream, run, self.env.geometry)
             self.logger.log_info(run)
