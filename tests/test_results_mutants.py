@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import platform
 import stat
 
 import numpy as np
@@ -334,3 +335,53 @@ def test_a_save_is_synced_to_disk_and_a_checkpoint_is_not(tmp_path, monkeypatch)
     assert synced == []
     results.atomic_write(tmp_path / "x", lambda f: f.write(b"1"))
     assert len(synced) == 1
+
+
+def test_json_files_are_indented_in_insertion_order(tmp_path):
+    path = tmp_path / "a" / "b" / "c.json"  # directories made as needed
+    results.write_json(path, {"b": 1, "a": {"c": [2, 3]}})
+    assert path.read_text() == '{\n  "b": 1,\n  "a": {\n    "c": [\n      2,\n      3\n    ]\n  }\n}\n'
+
+
+def test_the_temporary_file_is_hidden_beside_the_target(tmp_path):
+    """While written, a file is ``.<name>.*.tmp`` in the target's directory: what
+    ``clean_temporaries`` removes after a kill, and renamed on the same file system."""
+    seen = []
+    target = tmp_path / "out" / "run.npz"
+    results.atomic_write(target, lambda f: seen.extend(p.name for p in target.parent.iterdir()))
+    assert len(seen) == 1 and seen[0].startswith(".run.npz.") and seen[0].endswith(".tmp")
+    assert [p.name for p in target.parent.iterdir()] == ["run.npz"]
+
+
+def test_a_damaged_run_says_what_is_wrong(tmp_path):
+    run = _run(status="diverged", message="diverged at trial 2, t = 0.01 s")
+    path = run.save(tmp_path)
+    back = Run.load(path)
+    assert back.status == "diverged" and back.message == "diverged at trial 2, t = 0.01 s"
+    path.with_suffix(".npz").unlink()
+    with pytest.raises(DamagedRun, match="No such file or directory$"):
+        Run.load(path)
+    run.save(tmp_path)
+    path.write_text("{")
+    with pytest.raises(DamagedRun, match="Expecting property name"):
+        Run.load(path)
+    path.write_text(json.dumps({"task": "x"}))
+    with pytest.raises(DamagedRun, match="'controller'$"):
+        Run.load(path)
+
+
+def test_a_run_saved_before_the_newer_fields_loads_with_their_defaults(tmp_path):
+    path = _run().save(tmp_path)
+    data = json.loads(path.read_text())
+    for key in ("trial_path", "trial_kinds", "conditions", "provenance"):
+        del data[key]
+    path.write_text(json.dumps(data))
+    back = Run.load(path)
+    assert (back.trial_path, back.trial_kinds, back.conditions, back.provenance) == ("", (), {}, {})
+
+
+def test_provenance_names_the_platform_and_the_seed():
+    spec = ilc_mj.load_task("srv02_rigid/sine")
+    p = results.provenance(spec, "pd", 10, {})
+    assert p["platform"] == platform.platform()
+    assert p["seed"] is None  # identically reset trials draw nothing
