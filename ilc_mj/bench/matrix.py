@@ -42,7 +42,7 @@ from matplotlib.figure import Figure
 
 from ilc_mj.bench import figures as figs
 from ilc_mj.bench.layout import FINISHED
-from ilc_mj.bench.plan import Job, make_job
+from ilc_mj.bench.plan import Job, make_job, select_tasks
 from ilc_mj.bench.rrlog import input_units
 from ilc_mj.config import (
     NO_CONDITIONS,
@@ -54,7 +54,6 @@ from ilc_mj.config import (
     load_task,
     robustness_plan,
     task_names,
-    task_path,
 )
 from ilc_mj.errors import ConfigError, IlcError
 from ilc_mj.run.results import Run, atomic_write, write_json
@@ -104,21 +103,6 @@ def condition_label(condition: str) -> str:
 
 
 # --- planning -----------------------------------------------------------------------------
-
-
-def select_tasks(patterns: Sequence[str]) -> list[str]:
-    """Returns the catalogue tasks that names or shell patterns (``srv02_rigid/*``) pick, in
-    catalogue order; an unknown name or a pattern that matches nothing is an error."""
-    names = task_names()
-    out: list[str] = []
-    for pattern in patterns:
-        if not any(ch in pattern for ch in "*?["):
-            task_path(pattern)  # an unknown name: UnknownTaskError with the closest names
-        hits = [n for n in names if fnmatch.fnmatchcase(n, pattern)]
-        if not hits:
-            raise ConfigError("--tasks", pattern, "matches no task")
-        out += [h for h in hits if h not in out]
-    return out
 
 
 def _condition_keys(plant: str, condition: str, sets: Mapping[str, Any]) -> dict[str, Any]:

@@ -93,6 +93,22 @@ def _select(names: Sequence[str], patterns: Sequence[str] | None, what: str) -> 
     return out
 
 
+def select_tasks(patterns: Sequence[str], names: Sequence[str] | None = None, scope: str = "") -> list[str]:
+    """Returns the tasks among ``names`` (default: the catalogue) that names or shell
+    patterns (``srv02_rigid/*``) pick, in catalogue order; an unknown name (the closest
+    names said) or a pattern that matches nothing is an error (``scope`` says among what)."""
+    names = task_names() if names is None else list(names)
+    out: list[str] = []
+    for pattern in patterns:
+        if not any(ch in pattern for ch in "*?["):
+            task_path(pattern)  # an unknown name: UnknownTaskError with the closest names
+        hits = [n for n in names if fnmatch.fnmatchcase(n, pattern)]
+        if not hits:
+            raise ConfigError("--tasks", pattern, f"matches no task{scope}")
+        out += [h for h in hits if h not in out]
+    return out
+
+
 def plan(
     tasks: Sequence[str] | None = None,
     controllers: Sequence[str] | None = None,

@@ -30,7 +30,6 @@ the run's status (complete, diverged, failed).
 from __future__ import annotations
 
 import dataclasses
-import fnmatch
 import math
 import re
 from collections.abc import Callable, Mapping, Sequence
@@ -42,7 +41,7 @@ from ilc_mj.bench import report
 from ilc_mj.bench.execute import Outcome, execute
 from ilc_mj.bench.layout import FINISHED, RUNS, read_summary
 from ilc_mj.bench.matrix import FLOOR_TRIALS, error_floor  # one definition, shared with the matrix
-from ilc_mj.bench.plan import Job, make_job
+from ilc_mj.bench.plan import Job, make_job, select_tasks
 from ilc_mj.config import (
     DEFAULT_ITERATIONS,
     NO_CONDITIONS,
@@ -53,10 +52,9 @@ from ilc_mj.config import (
     load_task,
     robustness_plan,
     task_names,
-    task_path,
 )
 from ilc_mj.control.registry import get_law, law_names
-from ilc_mj.errors import ConfigError, IlcError
+from ilc_mj.errors import IlcError
 from ilc_mj.run import metrics
 from ilc_mj.run.results import Run, atomic_write, write_json
 
@@ -96,19 +94,7 @@ def controller_name(law: str, taken: Sequence[str] = ()) -> str:
 
 def _tasks_of(plants: Sequence[str], patterns: Sequence[str] | None) -> list[str]:
     names = [n for n in task_names() if n.split("/")[0] in plants]
-    if not patterns:
-        return names
-    out: list[str] = []
-    for pattern in patterns:
-        if not any(ch in pattern for ch in "*?["):
-            task_path(pattern)  # an unknown name: UnknownTaskError with the closest names
-        hits = [n for n in names if fnmatch.fnmatchcase(n, pattern)]
-        if not hits:
-            raise ConfigError(
-                "--tasks", pattern, f"matches no task of the law's plants ({', '.join(plants)})"
-            )
-        out += [h for h in hits if h not in out]
-    return out
+    return select_tasks(patterns, names, f" of the law's plants ({', '.join(plants)})") if patterns else names
 
 
 def _split_sets(name: str, sets: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
