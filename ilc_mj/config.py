@@ -543,7 +543,7 @@ def parse_set(items: Sequence[str]) -> dict[str, object]:
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or not key:
-            raise ConfigError("--set", item, "expected key=value")
+            raise ConfigError("--set", repr(item), "expected key=value")  # repr: one line, whatever it holds
         try:
             value = tomllib.loads(f"v = {text}")["v"]
         except tomllib.TOMLDecodeError:

@@ -34,7 +34,7 @@ from ilc_mj.control.laws.deadzone import deadzone_inverse, smooth_inverse, smoot
 from ilc_mj.env import references
 from ilc_mj.env.deadzone import deadzone
 from ilc_mj.env.spec import TaskSpec
-from ilc_mj.errors import IlcError
+from ilc_mj.errors import ConfigError, IlcError
 
 _COMMON = dict(deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile("ci", max_examples=1000, derandomize=True, **_COMMON)
@@ -68,11 +68,18 @@ TOML_VALUES = st.recursive(
 )
 
 
-def _own_errors_only(call, *args, **kwargs):
+def _own_errors_only(call, *args, where: tuple[str, ...] = (), **kwargs):
     """Calls ``call``; returns its result, or None if it raised one of the project's errors
-    (any other exception propagates and fails the test)."""
+    (any other exception propagates and fails the test). A ConfigError must be one line
+    that starts with the file (or ``--set``) it blames, one of ``where`` when given."""
     try:
         return call(*args, **kwargs)
+    except ConfigError as err:
+        text = str(err)
+        assert "\n" not in text, text
+        assert not where or text.startswith(where), text
+        assert err.where and text.startswith(err.where), text
+        return None
     except IlcError:
         return None
 
@@ -135,7 +142,7 @@ def test_parse_task_generated_tables_raise_only_config_errors(data):
                 _delete(raw, path)
             else:
                 _set(raw, path, data.draw(TOML_VALUES, label="value"))
-    spec = _own_errors_only(parse_task, raw, name, f"tasks/{name}.toml", sources)
+    spec = _own_errors_only(parse_task, raw, name, f"tasks/{name}.toml", sources, where=("tasks/",))
     assert spec is None or isinstance(spec, TaskSpec)
 
 
@@ -190,7 +197,7 @@ _OVERRIDE_VALUES = st.one_of(
 def test_load_task_overrides_raise_only_config_errors(name, overrides):
     """load_task(name, **overrides) with any overrides (values of any type, dotted keys in
     any order) is a TaskSpec or an IlcError."""
-    spec = _own_errors_only(load_task, name, **overrides)
+    spec = _own_errors_only(load_task, name, where=("tasks/", "--set"), **overrides)
     assert spec is None or isinstance(spec, TaskSpec)
 
 
@@ -214,7 +221,7 @@ def test_task_file_bytes_raise_only_config_errors(content, encoding):
         text = b"a = " + b"[" * 2000 + content
     path = _TMP / "task.toml"
     path.write_bytes(text)
-    spec = _own_errors_only(load_task, path)
+    spec = _own_errors_only(load_task, path, where=(str(_TMP),))
     assert spec is None or isinstance(spec, TaskSpec)
 
 
@@ -347,7 +354,9 @@ def test_trajectories_evaluate_finite_or_config_error(table, times):
     """Every trajectory type with generated parameters either is rejected (ConfigError) or
     evaluates to finite values and derivatives (orders 0, 1, 2) of the shape of t, at any
     time of a trial, a scalar t giving the same value as an array."""
-    traj = _own_errors_only(references.build, table, "tasks/x.toml: reference.y")
+    traj = _own_errors_only(
+        references.build, table, "tasks/x.toml: reference.y", where=("tasks/x.toml: reference.y",)
+    )
     if traj is None:
         return
     t = np.asarray(times)
