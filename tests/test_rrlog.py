@@ -200,11 +200,11 @@ def test_trials_are_coloured_apart_and_the_reference_stands_out(logged):
     assert colours[0] & 0xFF < 255, "… and translucent"
 
 
-def test_time_axes_span_each_run_s_own_horizon_and_the_time_panel_the_open_tab_s(logged):
+def test_time_axes_span_each_run_s_own_horizon(logged):
     """Every trial plot's x axis is its run's horizon (the drone's is shorter than the
-    arm's here), and the time panel selects the horizon of the tab it opens on."""
+    arm's here), not the longest run's."""
     path, run, _, drone = logged
-    views, _, panel = _blueprint(path)
+    views, _, _ = _blueprint(path)
     horizons = set()
     for r in (run, drone):
         prefix = rrlog.entity_prefix(r.task, r.controller)
@@ -215,9 +215,6 @@ def test_time_axes_span_each_run_s_own_horizon_and_the_time_panel_the_open_tab_s
         for v in plots:
             assert v["time_range"] == {"start": 0, "end": horizon_ns}, v["name"]
     assert len(horizons) == 2, "the two runs' horizons differ: a test that can tell them apart"
-    first = round(run.t.shape[0] * run.dt * 1e9)  # the recording opens on the first run
-    assert panel["TimePanelBlueprint:time_selection"] == {"min": 0, "max": first}
-    assert panel["TimePanelBlueprint:timeline"] == "sim_time"
 
 
 def test_runs_are_grouped_by_plant_then_task(logged):

@@ -56,7 +56,6 @@ import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
-from rerun.encodings import TimeInt
 
 from ilc_mj.env import make
 from ilc_mj.run.results import Run, atomic_write
@@ -1325,18 +1324,6 @@ def _time_axis(horizon: float) -> rrb.TimeAxis:
     return rrb.TimeAxis(view_range=_horizon_range(horizon))
 
 
-def time_panel(view: RunView) -> rrb.TimePanel:
-    """The time panel on ``sim_time`` with ``view``'s horizon selected (and looped when
-    played): one panel serves every tab, so it follows the tab a blueprint opens on."""
-    end = TimeInt(seconds=max(view.horizon, 1e-3))
-    return rrb.TimePanel(
-        timeline="sim_time",
-        time_selection=rrb.components.AbsoluteTimeRange(TimeInt(seconds=0.0), end),
-        loop_mode="selection",
-        play_state="paused",
-    )
-
-
 def run_container(view: RunView, name: str | None = None) -> rrb.Container:
     """Returns the layout of one run: 3D scene, the convergence plot(s) and the summary
     on the left; tracking / error per output unit, input per unit and controller signals
@@ -1413,8 +1400,7 @@ def find_view(views: Sequence[RunView], active: str | None) -> RunView | None:
 def blueprint_of(views: Sequence[RunView], active: str | None = None) -> rrb.Blueprint:
     """Returns the layout of a recording: nested tabs, plant > task > controller (a level
     with one entry is left out), ``active`` (a run's title ``task · controller`` or entity
-    path) selected, else the first run; the ``sim_time`` timeline selected, the
-    chosen run's horizon the time panel's selection (:func:`time_panel`)."""
+    path) selected, else the first run; the ``sim_time`` timeline selected."""
     views = sorted(views, key=lambda v: v.order)
     chosen = find_view(views, active) or views[0]
     tree: dict[str, dict[str, list[RunView]]] = {}
@@ -1444,7 +1430,11 @@ def blueprint_of(views: Sequence[RunView], active: str | None = None) -> rrb.Blu
         pick = (c_rest or c_plant) if plant == c_plant else next(iter(tasks))
         plants.append((plant, tabs(task_items, pick, plant)))
     body = tabs(plants, c_plant)
-    return rrb.Blueprint(body, time_panel(chosen), collapse_panels=False)
+    # The time panel on sim_time alone: selecting the open tab's horizon in it (time_selection,
+    # loop_mode) made the viewer load the 214-run bench recording slower (> 370 s against
+    # 298 s here; benchmarks/view_recording.py), and the trial plots' x axes are each
+    # run's horizon already.
+    return rrb.Blueprint(body, rrb.TimePanel(timeline="sim_time"), collapse_panels=False)
 
 
 def blueprint(runs: Iterable[Run], scene: bool = True) -> rrb.Blueprint:
