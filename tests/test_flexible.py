@@ -279,8 +279,8 @@ def test_report_flexible_arm_section_from_saved_runs(tmp_path):
 # --- the issue's claims on the full task (slow) ------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def flex_runs(tmp_path_factory):
+@pytest.fixture(scope="session")  # not module: a worker running other modules' tests between
+def flex_runs(tmp_path_factory):  # these would tear a module fixture down and run it again
     names = ("adaptive_dz", "adaptive_nodz")
     out = tmp_path_factory.mktemp("flex")
     execute(plan([TASK], list(names)), out, workers=2, figures=False)

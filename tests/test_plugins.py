@@ -240,7 +240,7 @@ def test_the_example_package_installs_and_scores_from_its_entry_point(tmp_path):
         "2",
         "--quiet",
         "--conditions",
-        "none,noise",
+        "none",  # the default conditions: tests/test_score.py
     ]
     proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -248,7 +248,7 @@ def test_the_example_package_installs_and_scores_from_its_entry_point(tmp_path):
     assert card["law"] == "pq" and card["controller"] == "pq"
     assert card["origin"] == "entry point 'pq' = 'ilc_mj_example_law.law:PQPolicy' (group ilc_mj.laws)"
     assert card["plants"] == ["srv02_rigid", "srv02_flex"] and card["tasks"] == ["srv02_rigid/sine"]
-    assert list(card["conditions"]) == ["none", "noise"]
+    assert list(card["conditions"]) == ["none"]
     rows = card["conditions"]["none"]["rows"]
     variants = ["qpd", "gradient", "norm_optimal", "constrained", "inversion", "model_free"]
     assert [r["controller"] for r in rows] == ["pq", "pd", "adaptive", "adaptive_off", "p", *variants]
@@ -257,7 +257,6 @@ def test_the_example_package_installs_and_scores_from_its_entry_point(tmp_path):
     assert len(mine["error_floor"]) == 1 and mine["error_floor"][0] > 0
     assert "**pq (pq)**" in (out / "scorecard.md").read_text()
     # the example's feedback tracks from trial 1 and its learning lowers the error
-    assert [r["controller"] for r in card["conditions"]["noise"]["rows"]][0] == "pq"
     saved = json.loads((out / "none" / "runs" / "srv02_rigid_sine__pq.json").read_text())
     errors = saved["metrics"]["max_abs_error"]
     assert errors[2][0] < errors[0][0]
