@@ -395,6 +395,24 @@ def _drain(queue, on_trial: Callable[[str, int], None] | None) -> None:
             on_trial(stem, trials)
 
 
+@contextlib.contextmanager
+def single_threaded_workers() -> Iterator[None]:
+    """Sets the numeric libraries' thread counts (:data:`_THREAD_VARS`) to 1 for the worker
+    processes spawned inside — each runs one job, so N workers use N cores, not N × their
+    threads — and restores the caller's environment after."""
+    saved = {v: os.environ.get(v) for v in _THREAD_VARS}
+    for v in _THREAD_VARS:  # inherited by the spawned workers
+        os.environ[v] = "1"
+    try:
+        yield
+    finally:
+        for v, value in saved.items():
+            if value is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = value
+
+
 def _pool_run(
     pending: Sequence[Job],
     directory: Path,
@@ -404,9 +422,19 @@ def _pool_run(
     on_trial: Callable[[str, int], None] | None,
     path: str = "auto",
 ) -> None:
-    saved = {v: os.environ.get(v) for v in _THREAD_VARS}
-    for v in _THREAD_VARS:  # inherited by the spawned workers
-        os.environ[v] = "1"
+    with single_threaded_workers():
+        _pool_jobs(pending, directory, n_workers, figures, record, on_trial, path)
+
+
+def _pool_jobs(
+    pending: Sequence[Job],
+    directory: Path,
+    n_workers: int,
+    figures: bool,
+    record: Callable[[dict[str, Any]], None],
+    on_trial: Callable[[str, int], None] | None,
+    path: str,
+) -> None:
     ctx = multiprocessing.get_context("spawn")
     progress = ctx.Queue() if on_trial is not None else None
     executor = ProcessPoolExecutor(
@@ -434,9 +462,3 @@ def _pool_run(
         raise
     else:
         executor.shutdown(wait=True)
-    finally:
-        for v, value in saved.items():
-            if value is None:
-                os.environ.pop(v, None)
-            else:
-                os.environ[v] = value

@@ -53,11 +53,11 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ilc_mj.bench.execute import (
-    _THREAD_VARS,
     _init_worker,
     _signals_as_interrupt,
     _signals_ignored,
     _stop_pool,
+    single_threaded_workers,
 )
 from ilc_mj.bench.figures import save_figure
 from ilc_mj.bench.layout import (
@@ -613,9 +613,11 @@ def _run_processes(sweep_data, pending: Sequence[Point], n_workers: int, record)
             for index, result in run_points(sweep_data, [p.to_dict()]):
                 record(index, result)
         return
-    saved = {v: os.environ.get(v) for v in _THREAD_VARS}
-    for v in _THREAD_VARS:
-        os.environ[v] = "1"
+    with single_threaded_workers():
+        _pool_points(sweep_data, pending, n_workers, record)
+
+
+def _pool_points(sweep_data, pending: Sequence[Point], n_workers: int, record) -> None:
     ctx = multiprocessing.get_context("spawn")
     executor = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_init_worker)
     try:
@@ -630,12 +632,6 @@ def _run_processes(sweep_data, pending: Sequence[Point], n_workers: int, record)
         raise
     else:
         executor.shutdown(wait=True)
-    finally:
-        for v, value in saved.items():
-            if value is None:
-                os.environ.pop(v, None)
-            else:
-                os.environ[v] = value
 
 
 def import_ray():
