@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ilc_mj.env import references
-from ilc_mj.env.conditions import ConditionsSpec
 from ilc_mj.schema import bounds
 
 
@@ -116,9 +115,10 @@ class TaskSpec:
     controllers: Mapping[str, ControllerSpec]
     outputs: tuple[str, ...]
     angular: tuple[bool, ...]
-    #: trial-varying conditions (``[conditions]``, :mod:`ilc_mj.env.conditions`); None: every
-    #: trial identically reset and noise-free
-    conditions: ConditionsSpec | None = None
+    #: trial-varying conditions (``[conditions]``): an :mod:`ilc_mj.env.conditions`
+    #: ConditionsSpec, or None: every trial identically reset and noise-free. Typed Any, as
+    #: ``model`` is: that module reads TaskSpec, so this one does not import it
+    conditions: Any = None
     #: the files the task was read from, lowest first (``tasks/<plant>/defaults.toml``, the
     #: task file); provenance only
     layers: tuple[str, ...] = field(default=(), compare=False)
