@@ -359,7 +359,8 @@ def _execute(
                     if "signum" in received:  # the runner stopped at the signal
                         raise KeyboardInterrupt
             else:
-                _pool_run(pending, directory, n_workers, figures, record, on_trial, path)
+                with single_threaded_workers():
+                    _pool_run(pending, directory, n_workers, figures, record, on_trial, path)
         except KeyboardInterrupt:
             interrupted = received.get("signum", signal.SIGINT)
     with _signals_ignored():
@@ -421,19 +422,6 @@ def _pool_run(
     record: Callable[[dict[str, Any]], None],
     on_trial: Callable[[str, int], None] | None,
     path: str = "auto",
-) -> None:
-    with single_threaded_workers():
-        _pool_jobs(pending, directory, n_workers, figures, record, on_trial, path)
-
-
-def _pool_jobs(
-    pending: Sequence[Job],
-    directory: Path,
-    n_workers: int,
-    figures: bool,
-    record: Callable[[dict[str, Any]], None],
-    on_trial: Callable[[str, int], None] | None,
-    path: str,
 ) -> None:
     ctx = multiprocessing.get_context("spawn")
     progress = ctx.Queue() if on_trial is not None else None

@@ -614,24 +614,20 @@ def _run_processes(sweep_data, pending: Sequence[Point], n_workers: int, record)
                 record(index, result)
         return
     with single_threaded_workers():
-        _pool_points(sweep_data, pending, n_workers, record)
-
-
-def _pool_points(sweep_data, pending: Sequence[Point], n_workers: int, record) -> None:
-    ctx = multiprocessing.get_context("spawn")
-    executor = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_init_worker)
-    try:
-        waiting = {executor.submit(run_points, sweep_data, [p.to_dict()]) for p in pending}
-        while waiting:
-            finished, waiting = wait(waiting, timeout=0.25, return_when=FIRST_COMPLETED)
-            for future in finished:
-                for index, result in future.result():
-                    record(index, result)
-    except BaseException:
-        _stop_pool(executor)
-        raise
-    else:
-        executor.shutdown(wait=True)
+        ctx = multiprocessing.get_context("spawn")
+        executor = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_init_worker)
+        try:
+            waiting = {executor.submit(run_points, sweep_data, [p.to_dict()]) for p in pending}
+            while waiting:
+                finished, waiting = wait(waiting, timeout=0.25, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    for index, result in future.result():
+                        record(index, result)
+        except BaseException:
+            _stop_pool(executor)
+            raise
+        else:
+            executor.shutdown(wait=True)
 
 
 def import_ray():
