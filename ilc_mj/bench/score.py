@@ -121,9 +121,10 @@ def default_conditions(plants: Sequence[str], tasks: Sequence[str]) -> dict[str,
 def named_conditions(names: Sequence[str], tasks: Sequence[str]) -> dict[str, list[str]]:
     """Returns condition set name -> the tasks among ``tasks`` whose plant has that set; a
     set no plant of them has is a one-line error naming the known ones."""
+    sets = {p: condition_sets(p) for p in dict.fromkeys(t.split("/")[0] for t in tasks)}
     out: dict[str, list[str]] = {}
     for cond in names:
-        hits = [t for t in tasks if cond in condition_sets(t.split("/")[0])]
+        hits = [t for t in tasks if cond in sets[t.split("/")[0]]]
         if not hits:
             plant = tasks[0].split("/")[0] if tasks else ""
             condition_overrides(plant, cond)  # raises, naming the known sets
@@ -175,8 +176,9 @@ def plan_score(
     if condition_tasks is not None:
         for cond, cond_tasks in condition_tasks.items():
             chosen = [t for t in names if t in cond_tasks]
-            per_task[cond] = {t: condition_overrides(t.split("/")[0], cond) for t in chosen}
             plants = dict.fromkeys(t.split("/")[0] for t in chosen)
+            keys = {p: condition_overrides(p, cond) for p in plants}  # each plant's file read once
+            per_task[cond] = {t: keys[t.split("/")[0]] for t in chosen}
             notes[cond] = {p: condition_note(p, cond) for p in plants if cond != NO_CONDITIONS}
     else:
         per_task = {cond: {t: keys for t in names} for cond, keys in conditions.items()}
