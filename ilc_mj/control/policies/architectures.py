@@ -47,7 +47,12 @@ from ilc_mj.control.policies.quadrotor import (
     GimbalILCGains,
     GimbalILCPolicy,
 )
-from ilc_mj.control.policies.variants import GRADIENT_STEPS, ModelChoice, min_error_step
+from ilc_mj.control.policies.variants import (
+    GradientStep,
+    ModelChoice,
+    NormOptimalWeights,
+    min_error_step,
+)
 from ilc_mj.env.references import Hold
 from ilc_mj.plants import plant_module
 from ilc_mj.schema import bounds
@@ -152,34 +157,19 @@ class ModelFields(ModelChoice, ClosedLoopGains):
 
 
 @dataclass(frozen=True)
-class NormOptimalFields(ModelFields):
+class NormOptimalFields(NormOptimalWeights, ModelFields):
     """Norm-optimal ILC (Amann, Owens & Rogers 1996): v⁺ = argmin ‖e⁺‖²_Q + ‖v⁺ − v‖²_R +
-    ‖v⁺‖²_S on the closed-loop model, by the Riccati recursion. ``q`` per output unit²
-    (1/m², 1/rad²), ``r`` and ``s`` per unit² of v (1/m² serial, 1/N² parallel)."""
+    ‖v⁺‖²_S on the closed-loop model, by the Riccati recursion (:class:`NormOptimalWeights`:
+    ``q`` per output unit², 1/m² or 1/rad², ``r`` and ``s`` per unit² of v, 1/m² serial,
+    1/N² parallel; r's default is the closed loop's own)."""
 
-    q: float = field(default=1.0, metadata=bounds(lo=0.0, lo_open=True))
-    r: float = field(default=1e-3, metadata=bounds(lo=0.0))
-    s: float = field(default=0.0, metadata=bounds(lo=0.0))
-
-    def __post_init__(self):
-        super().__post_init__()
-        if not self.r + self.s > 0.0:
-            raise ValueError("r + s must be > 0")
+    r: float = field(default=1e-3, metadata=NormOptimalWeights.__dataclass_fields__["r"].metadata)
 
 
 @dataclass(frozen=True)
-class GradientFields(ModelFields):
-    """Gradient ILC, v⁺ = v + β·Gᵀe, Gᵀe by the closed-loop model's adjoint. ``step``:
-    ``optimal`` β = beta·β* (steepest descent in ‖e‖ on the model), ``min_error`` β =
-    beta·‖e‖²/‖Gᵀe‖², ``bound`` β = beta·2/‖G‖² (as the servo variant's)."""
-
-    step: str = "optimal"
-    beta: float = field(default=1.0, metadata=bounds(lo=0.0, lo_open=True))
-
-    def __post_init__(self):
-        super().__post_init__()
-        if self.step not in GRADIENT_STEPS:
-            raise ValueError(f"step must be one of {', '.join(GRADIENT_STEPS)}, got {self.step!r}")
+class GradientFields(GradientStep, ModelFields):
+    """Gradient ILC, v⁺ = v + β·Gᵀe, Gᵀe by the closed-loop model's adjoint (the step:
+    :class:`GradientStep`, as the servo variant's)."""
 
 
 @dataclass(frozen=True)

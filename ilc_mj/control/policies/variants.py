@@ -261,36 +261,54 @@ class QPDGains(ServoGains):
 
 
 @dataclass(frozen=True)
-class GradientGains(ModelGains):
-    """Gradient ILC, u⁺ = u + β Gᵀe. ``step``: ``"optimal"`` β = beta·β*, β* =
-    ‖Gᵀe‖²/‖GGᵀe‖² (steepest descent in ‖e‖); ``"min_error"`` β = beta·‖e‖²/‖Gᵀe‖² (the
-    step that minimises ‖u⁺ − u_∞‖, monotone for 0 < beta < 2); ``"bound"`` β =
-    beta·2/‖G‖² (monotone for beta < 1)."""
+class GradientStep:
+    """The gradient step's fields, on the servos and on the rotorcraft's closed loop (put it
+    first among the bases: its check runs after theirs): ``step``, ``"optimal"`` β = beta·β*,
+    β* = ‖Gᵀe‖²/‖GGᵀe‖² (steepest descent in ‖e‖), ``"min_error"`` β = beta·‖e‖²/‖Gᵀe‖²
+    (the step that minimises ‖u⁺ − u_∞‖, monotone for 0 < beta < 2) or ``"bound"`` β =
+    beta·2/‖G‖² (monotone for beta < 1); ``beta`` > 0."""
 
     step: str = "optimal"
     beta: float = field(default=1.0, metadata=bounds(lo=0.0, lo_open=True))
 
     def __post_init__(self):
-        super().__post_init__()
+        parent = getattr(super(), "__post_init__", None)
+        if parent is not None:
+            parent()
         if self.step not in GRADIENT_STEPS:
             raise ValueError(f"step must be one of {', '.join(GRADIENT_STEPS)}, got {self.step!r}")
 
 
 @dataclass(frozen=True)
-class NormOptimalGains(ModelGains):
-    """Norm-optimal ILC (Amann, Owens & Rogers 1996): u⁺ minimises ‖e⁺‖²_Q + ‖u⁺ − u‖²_R +
-    ‖u⁺‖²_S; Riccati form on the linearisation. ``q`` (1/rad²), ``r``, ``s`` (1/V²) scalar
-    per-sample weights, r + s > 0. r sets how far an update trusts the model: the factor
-    r/(qσ² + r) per singular value σ (rad/V)."""
+class NormOptimalWeights:
+    """The norm-optimal weights, on the servos and on the rotorcraft's closed loop (put it
+    first among the bases: its check runs after theirs): ``q`` > 0 per output unit², ``r``
+    and ``s`` ≥ 0 per input unit², scalar per-sample weights with r + s > 0. ``r``'s default
+    is the servos' (the rotorcraft's fields declare their own)."""
 
     q: float = field(default=1.0, metadata=bounds(lo=0.0, lo_open=True))
     r: float = field(default=1e-4, metadata=bounds(lo=0.0))
     s: float = field(default=0.0, metadata=bounds(lo=0.0))
 
     def __post_init__(self):
-        super().__post_init__()
+        parent = getattr(super(), "__post_init__", None)
+        if parent is not None:
+            parent()
         if not self.r + self.s > 0.0:
             raise ValueError("r + s must be > 0")
+
+
+@dataclass(frozen=True)
+class GradientGains(GradientStep, ModelGains):
+    """Gradient ILC, u⁺ = u + β Gᵀe (the step: :class:`GradientStep`)."""
+
+
+@dataclass(frozen=True)
+class NormOptimalGains(NormOptimalWeights, ModelGains):
+    """Norm-optimal ILC (Amann, Owens & Rogers 1996): u⁺ minimises ‖e⁺‖²_Q + ‖u⁺ − u‖²_R +
+    ‖u⁺‖²_S; Riccati form on the linearisation (:class:`NormOptimalWeights`: ``q`` in
+    1/rad², ``r``, ``s`` in 1/V²). r sets how far an update trusts the model: the factor
+    r/(qσ² + r) per singular value σ (rad/V)."""
 
 
 @dataclass(frozen=True)
