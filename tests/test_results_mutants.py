@@ -4,11 +4,13 @@ files, atomic writes, JSON without NaN, the output checks and the provenance dig
 
 from __future__ import annotations
 
+import fnmatch
 import hashlib
 import json
 import os
 import platform
 import stat
+import subprocess
 
 import numpy as np
 import pytest
@@ -385,3 +387,116 @@ def test_provenance_names_the_platform_and_the_seed():
     p = results.provenance(spec, "pd", 10, {})
     assert p["platform"] == platform.platform()
     assert p["seed"] is None  # identically reset trials draw nothing
+
+
+# --- what the first pass over today's code left (mutmut survivors) --------------------------
+
+
+def test_write_json_syncs_unless_told_not_to(tmp_path, monkeypatch):
+    """A summary (summary.json, a run's JSON) is fsync'ed by default: only a checkpoint opts out."""
+    synced = []
+    real = os.fsync
+    monkeypatch.setattr(results.os, "fsync", lambda fd: synced.append(fd) or real(fd))
+    results.write_json(tmp_path / "a.json", {"a": 1})
+    assert len(synced) == 1
+    results.write_json(tmp_path / "b.json", {"a": 1}, sync=False)
+    assert len(synced) == 1
+
+
+def test_the_write_check_probes_the_directory_itself_with_a_hidden_tmp_file(tmp_path, monkeypatch):
+    """The probe is made where the outputs will go (a probe elsewhere proves nothing about
+    it), and is named as the temporaries ``clean_temporaries`` deletes (``.*.tmp``), should
+    the process be killed before it is removed."""
+    made = []
+    real = results.tempfile.mkstemp
+
+    def spy(*args, **kwargs):
+        fd, path = real(*args, **kwargs)
+        made.append(os.path.abspath(path))
+        return fd, path
+
+    monkeypatch.setattr(results.tempfile, "mkstemp", spy)
+    target = tmp_path / "out"
+    assert results.check_directory(target) == target
+    (probe,) = made
+    name = os.path.basename(probe)
+    assert os.path.dirname(probe) == str(target)
+    assert name.startswith(".write-check.") and name.endswith(".tmp") and fnmatch.fnmatch(name, ".*.tmp")
+    assert not os.path.exists(probe) and list(target.iterdir()) == []
+
+
+def _git(*args, cwd):
+    return subprocess.run(
+        ["git", "-C", str(cwd), "-c", "user.name=t", "-c", "user.email=t@example.org", *args],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+
+
+def test_project_revision_is_the_head_of_the_checkout_holding_the_package(tmp_path, monkeypatch):
+    repo = tmp_path / "repo"
+    (repo / "ilc_mj").mkdir(parents=True)
+    (repo / "ilc_mj" / "a.py").write_text("x = 1\n")
+    _git("init", "-q", cwd=repo)
+    _git("add", "ilc_mj/a.py", cwd=repo)
+    _git("commit", "-q", "-m", "one", cwd=repo)
+    head = _git("rev-parse", "HEAD", cwd=repo)
+    monkeypatch.setattr(results, "_PACKAGE", (repo / "ilc_mj").resolve())
+    monkeypatch.chdir(tmp_path)  # git looks at the package's directory, not the caller's
+    version = results.project_revision()["version"]
+    assert results.project_revision.__wrapped__() == {"version": version, "revision": head, "dirty": False}
+    (repo / "ilc_mj" / "new.py").write_text("")  # untracked: not a local change
+    assert results.project_revision.__wrapped__()["dirty"] is False
+    (repo / "ilc_mj" / "a.py").write_text("x = 2\n")
+    assert results.project_revision.__wrapped__() == {"version": version, "revision": head, "dirty": True}
+
+
+def test_a_source_tree_without_git_has_no_revision_even_from_its_root(tmp_path, monkeypatch):
+    """An unpacked source tree, run from its own root: git fails there, and that is no
+    revision (None), never an empty one."""
+    tree = tmp_path / "tree"
+    (tree / "ilc_mj").mkdir(parents=True)
+    monkeypatch.setattr(results, "_PACKAGE", (tree / "ilc_mj").resolve())
+    monkeypatch.chdir(tree)
+    rev = results.project_revision.__wrapped__()
+    assert (rev["revision"], rev["dirty"]) == (None, None)
+    with pytest.raises(subprocess.CalledProcessError):
+        results._git("no-such-command")
+
+
+_SAMPLES_TASK = (
+    'plant = "srv02_rigid"\ncontrol_timestep = 0.002\nhorizon_steps = 10\ntolerance_deg = 1.0\n'
+    '[reference.servo_angle]\ntype = "samples"\nfile = "{file}"\ncolumn = "y"\n'
+)
+
+
+def _samples_task(folder, file):
+    data = folder / file
+    data.parent.mkdir(parents=True, exist_ok=True)
+    data.write_text("t,y\n" + "".join(f"{k * 0.1!r},{k * 0.01!r}\n" for k in range(8)))
+    task = folder / "mine.toml"
+    task.write_text(_SAMPLES_TASK.format(file=file))
+    return task, data
+
+
+def test_a_task_file_removed_since_loading_has_no_digest(tmp_path):
+    task, data = _samples_task(tmp_path, "move.csv")
+    spec = ilc_mj.load_task(task)
+    task.unlink()
+    files = results.task_files(spec)
+    assert files[str(task)] is None and files[str(data)] == results.file_digest(data)
+
+
+def test_a_data_file_in_a_folder_with_a_colon_is_named_and_hashed(tmp_path):
+    """A samples reference's source is ``<file>:<column>``: the file is what comes before
+    the last colon, whatever colons its path holds."""
+    task, data = _samples_task(tmp_path, "run:2/move:v1.csv")
+    files = results.task_files(ilc_mj.load_task(task))
+    assert files[str(data)] == results.file_digest(data)
+
+
+def test_provenance_records_the_seed_of_the_trial_varying_conditions():
+    overrides = {"conditions.seed": 5, "conditions.noise.servo_angle.std": 0.001}
+    spec = ilc_mj.load_task("srv02_rigid/sine", **overrides)
+    assert results.provenance(spec, "pd", 3, overrides)["seed"] == 5
