@@ -6,6 +6,8 @@ assert_converges("srv02_rigid/sine", "pd", within=10)
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ilc_mj.config import load_task
@@ -24,13 +26,16 @@ def assert_converges(
     within: int | None = None,
     tolerance: float | None = None,
     iterations: int | None = None,
+    runner: Callable[[TaskSpec, str, int], Run] = run_controller,
     **overrides,
 ) -> Run:
     """Runs ``controller`` on ``task`` and fails unless it converges by iteration ``within``.
 
     ``within`` and ``tolerance`` (task output units) default to the controller's
     ``[expect]`` table; ``iterations`` to the controller's run length (at least
-    ``within`` + 2, so that "stays converged" is checked). Returns the run.
+    ``within`` + 2, so that "stays converged" is checked). ``runner(spec, controller,
+    iterations)`` makes the run (a test suite may pass one that reuses runs it has made
+    already). Returns the run.
     """
     spec = _spec(task, **overrides)
     ctrl = configured_controller(spec, controller)
@@ -42,7 +47,7 @@ def assert_converges(
     if tolerance is None:
         tolerance = expect.tolerance if expect is not None else ctrl.tolerance
     iterations = iterations or max(ctrl.iterations, within + 2)
-    run = run_controller(spec, controller, iterations)
+    run = runner(spec, controller, iterations)
     label = f"{spec.name} · {controller}"
     assert run.status == "complete", f"{label}: run {run.status}: {run.message}"
     run.tolerance = tolerance

@@ -4,14 +4,13 @@ Slow (they run whole ILC runs) and run in CI. Failure messages name the pair, th
 iteration reached and the bound (``ilc_mj.testing.assert_converges``).
 """
 
-from functools import cache
-
 import numpy as np
 import pytest
+from conftest import run_group
 
 from ilc_mj.config import load_task, task_names
 from ilc_mj.run.runner import run_controller
-from ilc_mj.testing import assert_converges, assert_monotone
+from ilc_mj.testing import assert_monotone
 
 PINNED = [
     (task, name)
@@ -19,43 +18,43 @@ PINNED = [
     for name, ctrl in load_task(task).controllers.items()
     if ctrl.expect is not None
 ]
+#: the pairs whose max |e| must fall over their first iterations
+MONOTONE = [p for p in PINNED if load_task(p[0]).controllers[p[1]].expect.monotone_iterations]
 
 
-@cache
-def pinned_run(task: str, controller: str):
-    return assert_converges(task, controller)
+def _pairs(pairs):
+    """``pairs`` as parameters, each in its task's run group (the worker that made the run)."""
+    return [pytest.param(t, c, marks=run_group(t), id=f"{t}:{c}") for t, c in pairs]
 
 
 pytestmark = pytest.mark.slow
 
 
-@pytest.mark.parametrize("task, controller", PINNED, ids=[f"{t}:{c}" for t, c in PINNED])
-def test_converges_within_its_pinned_iteration(task, controller):
-    pinned_run(task, controller)
+@pytest.mark.parametrize("task, controller", _pairs(PINNED))
+def test_converges_within_its_pinned_iteration(runs, task, controller):
+    runs.converges(task, controller)
 
 
-@pytest.mark.parametrize(
-    "task, controller",
-    [p for p in PINNED if load_task(p[0]).controllers[p[1]].expect.monotone_iterations],
-    ids=lambda x: str(x),
-)
-def test_max_error_decreases_over_the_first_iterations(task, controller):
+@pytest.mark.parametrize("task, controller", _pairs(MONOTONE))
+def test_max_error_decreases_over_the_first_iterations(runs, task, controller):
     # PD-type ILC: |1 − Γ·P(jω)(jω − R)| < 1 above 0.15 rad/s for the SRV02, and the
     # adaptive law's Lyapunov argument (thesis eq. 3.55): both must improve every trial
     # until they reach the noise floor.
     expect = load_task(task).controllers[controller].expect
-    assert_monotone(pinned_run(task, controller), expect.monotone_iterations)
+    assert_monotone(runs.converges(task, controller), expect.monotone_iterations)
 
 
-def test_table_3_2_pd_type_has_no_response_in_trial_1():
-    run = pinned_run("srv02_rigid/sine", "pd")
+@run_group("srv02_rigid/sine")
+def test_table_3_2_pd_type_has_no_response_in_trial_1(runs):
+    run = runs.converges("srv02_rigid/sine", "pd")
     assert np.max(np.abs(run.y[0])) < 0.01 * np.max(np.abs(run.y_d[0])), "PD trial 1 moved"
     assert run.converged_at <= 10 and np.degrees(run.max_error[9, 0]) <= 0.6
 
 
-def test_table_3_2_adaptive_tracks_in_trial_1_and_beats_pd():
-    adaptive = pinned_run("srv02_rigid/sine", "adaptive")
-    pd = pinned_run("srv02_rigid/sine", "pd")
+@run_group("srv02_rigid/sine")
+def test_table_3_2_adaptive_tracks_in_trial_1_and_beats_pd(runs):
+    adaptive = runs.converges("srv02_rigid/sine", "adaptive")
+    pd = runs.converges("srv02_rigid/sine", "pd")
     assert adaptive.max_error[0, 0] < 0.5 * np.max(np.abs(adaptive.y_d[0])), "no tracking in trial 1"
     assert adaptive.converged_at <= 9 and np.degrees(adaptive.max_error[8, 0]) < 0.35
     assert adaptive.converged_at < pd.converged_at, (adaptive.converged_at, pd.converged_at)

@@ -4,9 +4,9 @@ Unit tests of the pure laws in ``ilc_mj.control.laws.flexible``, the gains' vali
 the task file's controllers, a short closed-loop smoke run, and (``slow``) the claims of
 the issue on the full 40 s task: RMS s falls ≥ 5× from trial 1 to 10, RMS e at trial 10
 is ≥ 2× lower with the smooth inverse than without, the tip deflection stays bounded, and
-each variant converges by its pinned iteration. The two 10-trial runs go through the
-benchmark's process pool (``ilc_mj.bench.execute``, two workers: about 1.5 min on a 2-core
-machine) and are read back from their saved files, as the report reads them.
+each variant converges by its pinned iteration. The two 10-trial runs are the ones
+tests/test_convergence.py pins (made once per worker, tests/conftest.py), saved and read
+back from their files, as the report reads them.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import run_group
 
 import ilc_mj
 from ilc_mj.bench import report
@@ -29,6 +30,7 @@ from ilc_mj.control.registry import LAWS
 from ilc_mj.env.deadzone import deadzone
 from ilc_mj.errors import ConfigError
 from ilc_mj.plants.srv02_flex import TIP_SIGNAL
+from ilc_mj.run.results import Run
 from ilc_mj.run.runner import run_controller
 
 TASK = "srv02_flex/sine"
@@ -280,21 +282,21 @@ def test_report_flexible_arm_section_from_saved_runs(tmp_path):
 
 
 @pytest.fixture(scope="session")  # not module: a worker running other modules' tests between
-def flex_runs(tmp_path_factory):  # these would tear a module fixture down and run it again
-    names = ("adaptive_dz", "adaptive_nodz")
-    out = tmp_path_factory.mktemp("flex")
-    execute(plan([TASK], list(names)), out, workers=2, figures=False)
-    runs = {r.controller: r for _, r, _ in finished_runs(out)}
-    assert set(runs) == set(names), f"{TASK}: finished runs {sorted(runs)}"
-    for name, run in runs.items():
+def flex_runs(runs, tmp_path_factory):  # these would tear a module fixture down and load again
+    """The two 10-trial runs, as saved and read back (the report reads them so): the very
+    runs tests/test_convergence.py pins, made once in this worker (tests/conftest.py)."""
+    saved, out = tmp_path_factory.mktemp("flex"), {}
+    for name in ("adaptive_dz", "adaptive_nodz"):
+        run = runs.run(TASK, name, load_task(TASK).controllers[name].iterations)
         assert run.status == "complete", f"{TASK} · {name}: {run.message}"
         assert run.iterations == 10, f"{TASK} · {name}: {run.iterations} trials"
-    return runs
+        out[name] = Run.load(run.save(saved))
+    return out
 
 
-#: the tests on ``flex_runs`` run in one xdist worker (``make test``: ``--dist loadgroup``), so
-#: the 40-s fixture is computed once
-FLEX_RUNS = pytest.mark.xdist_group("flex_runs")
+#: the tests on ``flex_runs`` run in the worker that made the runs (``make test``:
+#: ``--dist loadgroup``)
+FLEX_RUNS = run_group(TASK)
 
 
 def _rms(x):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from conftest import run_group
 
 from ilc_mj.config import load_task, task_names
 from ilc_mj.control.laws import classic as laws
@@ -17,7 +18,6 @@ from ilc_mj.control.laws.hierarchical import sliding_ilc_update
 from ilc_mj.control.policies.quadrotor import nominal_airframe
 from ilc_mj.plants.qdrone import allocation_matrix, build_model, mix
 from ilc_mj.run.runner import run_controller
-from ilc_mj.testing import assert_converges
 
 SPIN = {1: "CW", 2: "CCW", 3: "CCW", 4: "CW"}  # models/README.md
 ROTOR_XY = {1: (-0.0879, -0.1068), 2: (0.0879, -0.1068), 3: (-0.0879, 0.1068), 4: (0.0879, 0.1068)}
@@ -163,12 +163,15 @@ def test_controller_uses_its_nominal_mass_not_the_payload():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("task", DRONE_TASKS + GIMBAL_TASKS)
-def test_ilc_converges_and_beats_the_feedback_baseline(task):
+@pytest.mark.parametrize("task", [pytest.param(t, marks=run_group(t)) for t in DRONE_TASKS + GIMBAL_TASKS])
+def test_ilc_converges_and_beats_the_feedback_baseline(runs, task):
     """The pinned converged-at iteration; final trial ≥ 3× better than feedback alone on
-    the commanded axes; every other axis within ±0.05 (m or rad) in the final trial."""
+    the commanded axes; every other axis within ±0.05 (m or rad) in the final trial. The
+    run is the one tests/test_convergence.py pins (its K trials: 10 in every task file),
+    made once in this worker."""
     spec = load_task(task)
-    run = assert_converges(spec, "ilc", iterations=10)
+    run = runs.converges(task, "ilc")
+    assert run.iterations == 10, f"{task} · ilc: {run.iterations} trials, not 10"
     base = run_controller(spec, "feedback", iterations=1)
     commanded = _commanded(spec)
     assert commanded, f"{task}: the reference moves no channel"
