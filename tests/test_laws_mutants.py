@@ -106,6 +106,27 @@ def test_zero_phase_lowpass_passes_dc_halves_the_cutoff_and_keeps_phase():
         classic.zero_phase_lowpass(x, 5.0, dt, 0)
 
 
+def test_zero_phase_lowpass_is_scipy_s_filter_with_odd_padding_of_its_length():
+    """Written out with scipy: up to 2nd order the (b, a) form and filtfilt, above it
+    second-order sections and sosfiltfilt, both with odd padding of 3·(order + 1) samples
+    (N − 1 for a shorter trial). The 3rd order at a low cut-off tells the two forms apart
+    (they differ by 2e-10 of the signal there), the ends tell the paddings apart."""
+    dt = 0.002
+    x = np.cumsum(np.random.default_rng(7).standard_normal((600, 2)), axis=0)
+    scale = np.max(np.abs(x))
+    for order, cutoff in ((3, 0.5), (4, 5.0)):
+        sos = signal.butter(order, cutoff * 2.0 * dt, output="sos")
+        expected = signal.sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=3 * (order + 1))
+        out = classic.zero_phase_lowpass(x, cutoff, dt, order)
+        np.testing.assert_allclose(out, expected, rtol=0, atol=1e-13 * scale, err_msg=f"order {order}")
+    short = x[:6, 0]  # 6 samples: padded by 5, not the 9 of a 2nd-order filter
+    b, a = signal.butter(2, 50.0 * 2.0 * dt)
+    expected = signal.filtfilt(b, a, short, padtype="odd", padlen=5)
+    np.testing.assert_allclose(classic.zero_phase_lowpass(short, 50.0, dt), expected, rtol=0, atol=1e-13)
+    with pytest.raises(ValueError, match=r"^zero_phase_lowpass: order 0 must be >= 1$"):
+        classic.zero_phase_lowpass(x, 5.0, dt, 0)
+
+
 # --- dead-zone inverses (eqs. 3.62–3.64) --------------------------------------------------
 
 

@@ -170,10 +170,11 @@ def test_qpd_iteration_matrix_by_hand():
     # with Q (second order by default): Q·M, Q the filter's matrix
     n, dt = 30, 0.01
     g = lifted.lifted(FIRST_ORDER, n)
-    m_q = v.qpd_iteration_matrix(g, 0.5, 0.0, 1, 5.0, dt)
     plain = v.qpd_iteration_matrix(g, 0.5, 0.0, 1, 0.0, dt)
-    q = np.stack([_butter_filtfilt(col_, 5.0, dt, 2) for col_ in np.eye(n)], axis=1)
-    np.testing.assert_allclose(m_q, q @ plain, rtol=0, atol=1e-12)
+    for order, kwargs in ((2, {}), (1, {"order": 1})):
+        m_q = v.qpd_iteration_matrix(g, 0.5, 0.0, 1, 5.0, dt, **kwargs)
+        q = np.stack([_butter_filtfilt(col_, 5.0, dt, order) for col_ in np.eye(n)], axis=1)
+        np.testing.assert_allclose(m_q, q @ plain, rtol=0, atol=1e-12, err_msg=f"order {order}")
 
 
 def test_frequency_response_of_a_first_order_system_and_its_lti_check():
@@ -184,6 +185,27 @@ def test_frequency_response_of_a_first_order_system_and_its_lti_check():
     ltv = FIRST_ORDER.over(3)
     with pytest.raises(ValueError, match=r"^frequency_response: needs an LTI LinearSystem$"):
         v.frequency_response(ltv, [1.0], 0.02)
+
+
+def test_frequency_response_of_two_states_and_one_input():
+    # A = diag(0.5, −0.5), B = [1, 1]ᵀ, C = [1, 1], D = 0: G(z) = 1/(z − 0.5) + 1/(z + 0.5);
+    # at z = 1: 2 + 2/3 = 8/3; at z = −1: −2/3 − 2 = −8/3.
+    two = LinearSystem(np.diag([0.5, -0.5]), np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)))
+    out = v.frequency_response(two, np.array([0.0, 25.0]), 0.02)
+    np.testing.assert_allclose(out[:, 0, 0], [8 / 3, -8 / 3], rtol=1e-14)
+
+
+def test_qpd_frequency_factor_at_a_quarter_of_the_sample_rate():
+    # G = z⁻¹, lead 0, f = 1/(4Δ): z = j, z⁻¹ = −j, (z − z⁻¹)/(2Δ) = j/Δ, so
+    # L G = (kp + j kd/Δ)(−j) = kd/Δ − j kp and |1 − L G|² = (1 − kd/Δ)² + kp².
+    # kp = 0.5, kd/Δ = 0.25: √(0.5625 + 0.25).
+    delay = LinearSystem(np.zeros((1, 1)), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1)))
+    dt = 0.01
+    out = v.qpd_frequency_factor(delay, np.array([25.0]), dt, 0.5, 0.25 * dt, 0, 0.0)
+    np.testing.assert_allclose(out, math.sqrt(0.8125), rtol=1e-12)
+    # a cut-off of exactly 1 Hz is on (only ≤ 0 is off): |H|² = ½ at 1 Hz
+    out = v.qpd_frequency_factor(delay, np.array([1.0]), dt, 0.5, 0.0, 1, cutoff_hz=1.0)
+    np.testing.assert_allclose(out, 0.25, rtol=1e-9)
 
 
 def test_qpd_frequency_factor_derivative_term_and_a_cutoff_above_nyquist():
@@ -242,6 +264,11 @@ def test_norm_optimal_defaults_are_q_1_r_1e_3_s_0():
     assert v.norm_optimal_update(col(1, 1), col(0, 0), G2) == pytest.approx(col(1, 1), rel=1e-14)  # s = 0
 
 
+def test_norm_optimal_step_lifted_has_no_s_term_by_default():
+    # G2, Q = R = 1, u = [1, 0], e = [1, 1]: Δu = (GᵀG + I)⁻¹Gᵀe = [0.6, 0.2] whatever u is
+    np.testing.assert_allclose(v.norm_optimal_step_lifted(col(1, 0), col(1, 1), G2, 1.0, 1.0), col(0.6, 0.2))
+
+
 def test_norm_optimal_with_two_outputs_and_a_q_matrix():
     # One sample, one input, two outputs y = [u, u] (D = [1, 1]ᵀ), Q = [[2, 1], [1, 2]],
     # e = [1, 0], R = 1: GᵀQG = 6, GᵀQe = 3 → Δu = 3/7; with S = 1 and u = 1: (3 − 1)/8.
@@ -291,6 +318,10 @@ def test_riccati_gains_by_hand_and_their_reuse():
     np.testing.assert_allclose(gains.k[:, 0, 0], [-0.5, -0.5], rtol=1e-15)
     np.testing.assert_allclose(gains.huu_inv[:, 0, 0], [0.4, 0.5], rtol=1e-15)
     np.testing.assert_allclose(gains.acl_t[:, 0, 0], [0.0, 0.0], atol=1e-15)
+    # they keep the weights they were built for, as matrices
+    np.testing.assert_array_equal(gains.q, [[1.0]])
+    np.testing.assert_array_equal(gains.r, [[1.0]])
+    np.testing.assert_array_equal(gains.s, [[0.0]])
     # reused, the gains decide the weights: R = 1 gives [0.6, 0.2] even if r says otherwise
     out = v.norm_optimal_update(col(0, 0), col(1, 1), FIRST_ORDER, r=5.0, gains=gains)
     np.testing.assert_allclose(out, col(0.6, 0.2), rtol=1e-14)
@@ -351,6 +382,16 @@ def test_constrained_active_bound_with_the_s_term(kind):
     # −2(1 − Δ0) − 2(0.5 − Δ0) + 2Δ0 + 2(1 + Δ0) = 8Δ0 − 1 → Δ0 = ⅛; u⁺ = [1.125, 0.5].
     low = v.constrained_update(col(1, 0), col(1, 1), _both(kind), 1, 1.0, 1.0, 1.0, u_min=col(-np.inf, 0.5))
     np.testing.assert_allclose(low, col(1.125, 0.5), atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["dense", "state-space"])
+def test_constrained_defaults_are_the_norm_optimal_defaults(kind):
+    # q = 1, r = 1e-3, s = 0, no bounds: (GᵀG + 10⁻³ I)⁻¹Gᵀe on G2, e = [1, 1]
+    expected = np.linalg.solve(np.array([[2.001, 1.0], [1.0, 1.001]]), [2.0, 1.0])
+    out = v.constrained_update(col(0, 0), col(1, 1), _both(kind), 1)
+    np.testing.assert_allclose(out[:, 0], expected, rtol=0, atol=1e-6)
+    qp = v.ConstrainedQP(_both(kind), 2)
+    np.testing.assert_allclose(qp.solve(col(0, 0), col(1, 1), 1)[:, 0], expected, rtol=0, atol=1e-6)
 
 
 @pytest.mark.parametrize("kind", ["dense", "state-space"])
