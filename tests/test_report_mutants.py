@@ -645,6 +645,17 @@ def test_bench_report_tables_robustness_and_what_did_not_finish(tmp_path):
     assert "### converged at" in robust and f"| {RIGID} [noise] | no | incomplete |" in robust
     assert (directory / mx.MATRIX_MD).is_file() and (directory / mx.MATRIX_JSON).is_file()
     assert not (directory / report.FIGURES).exists()
+    assert json.loads((directory / mx.MATRIX_JSON).read_text())["title"] == "Robustness"
+
+
+def test_bench_report_robustness_heat_maps(tmp_path, drawn):
+    directory = _bench(tmp_path)
+    text = report.build(directory).read_text()
+    robust = _section(text, "## Robustness")
+    images = [line for line in robust if line.startswith("![")]
+    assert images == [f"![{m.title}](matrix/{m.key}.png)" for m in mx.METRICS]
+    assert [c[1] for c in drawn if c[0] == "heatmap"] == [f"{m.key}.png" for m in mx.METRICS]
+    assert all(drawn.args[f"{m.key}.png"][0]["title"] == "Robustness" for m in mx.METRICS)
 
 
 def _saved(directory: Path):
@@ -669,9 +680,9 @@ def test_bench_report_figures_per_table_and_per_run(tmp_path, drawn):
     items = [
         (_entry(pd, table="Table 3.2"), pd),
         (_entry(p, table="Table 3.2"), p),
+        (_entry(None, controller="q"), None),  # a job without a run first: the others still get theirs
         (_entry(drone), drone),
         (_entry(p, task="srv02_rigid/minjerk"), _run(task="srv02_rigid/minjerk", controller="p", law="p")),
-        (_entry(None, controller="q"), None),
     ]
     directory = _results(tmp_path / "b", items)
     text = report.build(directory).read_text()
@@ -712,6 +723,11 @@ def test_bench_report_figures_per_table_and_per_run(tmp_path, drawn):
         ("run_figures", "qdrone_xyz__ilc", None),
         ("run_figures", "srv02_rigid_minjerk__p", None),
     ]
+    for name, controllers in [
+        ("table_3_2__srv02_rigid_sine_convergence.png", ["pd", "p"]),
+        ("other_runs_convergence.png", ["ilc", "p"]),
+    ]:
+        assert [r.controller for r in drawn.args[name][0]] == controllers, name
     # every link of the report names a file that is there
     links = [part.split(")")[0] for part in text.split("](")[1:]]
     assert all((directory / link).is_file() for link in links)
@@ -780,8 +796,9 @@ def _flex(controller, peaks, s=None, tip=None):
 
 
 def test_flexible_arm_section_rows_ratios_and_thesis_figures(tmp_path, drawn):
-    with_inv = _flex("adaptive_dz", (8.0, 1.0), s=(2.0, 0.5), tip=(0.004, 0.002))
-    without = _flex("adaptive_nodz", (8.0, 3.0))
+    # three trials, so that the last one is not the second; 4-digit values shown with 3
+    with_inv = _flex("adaptive_dz", (8.0, 2.0, 1.4), s=(2.0, 1.0, 0.7), tip=(0.0041234, 0.003, 0.0021234))
+    without = _flex("adaptive_nodz", (8.0, 5.0, 4.0))
     other = _run(controller="pd")  # another task of the same table: not in the block
     items = [(_entry(r, table="Figs 3.19–3.23"), r) for r in (with_inv, without, other)]
     directory = _results(tmp_path / "flex", items)
@@ -794,30 +811,30 @@ def test_flexible_arm_section_rows_ratios_and_thesis_figures(tmp_path, drawn):
         "",
         "| controller | K | RMS e trial 1 → K | RMS s [rad/s] trial 1 → K | max \\|p\\| [mm] run / trial K |",
         "|---|---|---|---|---|",
-        "| adaptive_dz (adaptive) | 2 | 4° → 0.5° | 2 → 0.5 (×4) | 4 / 2 |",
-        "| adaptive_nodz (adaptive) | 2 | 4° → 1.5° | — | — |",
+        "| adaptive_dz (adaptive) | 3 | 4° → 0.7° | 2 → 0.7 (×2.86) | 4.12 / 2.12 |",
+        "| adaptive_nodz (adaptive) | 3 | 4° → 2° | — | — |",
         "",
-        "- RMS s, trial 1 / trial 2 (adaptive_dz): ×4",
+        "- RMS s, trial 1 / trial 3 (adaptive_dz): ×2.86",
         "- RMS e at the last trial, without / with the inverse "
-        "(adaptive_nodz, trial 2 / adaptive_dz, trial 2): ×3",
+        "(adaptive_nodz, trial 3 / adaptive_dz, trial 3): ×2.86",
         "",
-        "*Fig 3.19*: sliding variable s, with the smooth dead-zone inverse (adaptive_dz, trials 1 and 2)",
+        "*Fig 3.19*: sliding variable s, with the smooth dead-zone inverse (adaptive_dz, trials 1 and 3)",
         "",
         "![Fig 3.19](figures/fig_3_19.png)",
         "",
-        "*Fig 3.20*: θ_d and θ, with the inverse (adaptive_dz, trials 1 and 2)",
+        "*Fig 3.20*: θ_d and θ, with the inverse (adaptive_dz, trials 1 and 3)",
         "",
         "![Fig 3.20](figures/fig_3_20.png)",
         "",
-        "*Fig 3.21*: tracking error e, with the inverse (adaptive_dz, trials 1 and 2)",
+        "*Fig 3.21*: tracking error e, with the inverse (adaptive_dz, trials 1 and 3)",
         "",
         "![Fig 3.21](figures/fig_3_21.png)",
         "",
-        "*Fig 3.22*: θ_d and θ, without the inverse (adaptive_nodz, trials 1 and 2)",
+        "*Fig 3.22*: θ_d and θ, without the inverse (adaptive_nodz, trials 1 and 3)",
         "",
         "![Fig 3.22](figures/fig_3_22.png)",
         "",
-        "*Fig 3.23*: tracking error e, without the inverse (adaptive_nodz, trials 1 and 2)",
+        "*Fig 3.23*: tracking error e, without the inverse (adaptive_nodz, trials 1 and 3)",
         "",
         "![Fig 3.23](figures/fig_3_23.png)",
         "",
@@ -832,23 +849,23 @@ def test_flexible_arm_section_rows_ratios_and_thesis_figures(tmp_path, drawn):
         (
             "plot_signal",
             "fig_3_19.png",
-            f"Fig 3.19 (thesis): {caption['3.19']} — adaptive_dz, trials 1 and 2",
+            f"Fig 3.19 (thesis): {caption['3.19']} — adaptive_dz, trials 1 and 3",
         ),
         (
             "plot_tracking",
             "fig_3_20.png",
-            f"Fig 3.20 (thesis): {caption['3.20']} — adaptive_dz, trials 1 and 2",
+            f"Fig 3.20 (thesis): {caption['3.20']} — adaptive_dz, trials 1 and 3",
         ),
-        ("plot_error", "fig_3_21.png", f"Fig 3.21 (thesis): {caption['3.21']} — adaptive_dz, trials 1 and 2"),
+        ("plot_error", "fig_3_21.png", f"Fig 3.21 (thesis): {caption['3.21']} — adaptive_dz, trials 1 and 3"),
         (
             "plot_tracking",
             "fig_3_22.png",
-            f"Fig 3.22 (thesis): {caption['3.22']} — adaptive_nodz, trials 1 and 2",
+            f"Fig 3.22 (thesis): {caption['3.22']} — adaptive_nodz, trials 1 and 3",
         ),
         (
             "plot_error",
             "fig_3_23.png",
-            f"Fig 3.23 (thesis): {caption['3.23']} — adaptive_nodz, trials 1 and 2",
+            f"Fig 3.23 (thesis): {caption['3.23']} — adaptive_nodz, trials 1 and 3",
         ),
         (
             "plot_signal_peaks",
@@ -858,8 +875,14 @@ def test_flexible_arm_section_rows_ratios_and_thesis_figures(tmp_path, drawn):
     ]
     assert drawn.args["fig_3_19.png"][0].controller == "adaptive_dz"
     assert drawn.args["fig_3_19.png"][1:] == ("s", (1, -1))
-    assert drawn.args["fig_3_22.png"][0].controller == "adaptive_nodz"
-    assert drawn.args["fig_3_22.png"][1:] == ((1, -1),)
+    for name, controller in [
+        ("fig_3_20.png", "adaptive_dz"),
+        ("fig_3_21.png", "adaptive_dz"),
+        ("fig_3_22.png", "adaptive_nodz"),
+        ("fig_3_23.png", "adaptive_nodz"),
+    ]:
+        run, trials = drawn.args[name]
+        assert (run.controller, trials) == (controller, (1, -1)), name
     assert drawn.kwargs["srv02_flex_sine_tip_deflection.png"]["scale"] == 1e3
     assert drawn.kwargs["srv02_flex_sine_tip_deflection.png"]["unit"] == "mm"
     runs, signal = drawn.args["srv02_flex_sine_tip_deflection.png"]
@@ -877,14 +900,19 @@ def test_flexible_arm_without_figures_and_without_what_a_ratio_needs(tmp_path):
         "|---|---|---|---|---|",
         "| adaptive_dz (adaptive) | 2 | 4° → 0.5° | 2 → 0 | — |",
     ]
-    exact = _flex("adaptive_dz", (8.0, 0.0), s=(2.0, 1.0))  # no error left: no e ratio
-    without = _flex("adaptive_nodz", (8.0, 3.0))
+    exact = _flex("adaptive_dz", (8.0, 1.0, 0.0), s=(2.0, 1.0, 0.5))  # no error left: no e ratio
+    without = _flex("adaptive_nodz", (8.0, 3.0, 3.0))
     assert report.flexible_arm([exact, without], tmp_path, None)[-2:] == [
         "",
-        "- RMS s, trial 1 / trial 2 (adaptive_dz): ×2",
+        "- RMS s, trial 1 / trial 3 (adaptive_dz): ×4",
     ]
+    still = _flex("adaptive_dz", (8.0, 1.0, 0.5), s=(2.0, 0.5, 0.0))  # s at 0 in the last trial only
+    assert (
+        report.flexible_arm([still], tmp_path, None)[-1]
+        == "| adaptive_dz (adaptive) | 3 | 4° → 0.25° | 2 → 0 | — |"
+    )
     only_without = report.flexible_arm([without], tmp_path, None)
-    assert only_without[-1] == "| adaptive_nodz (adaptive) | 2 | 4° → 1.5° | — | — |"
+    assert only_without[-1] == "| adaptive_nodz (adaptive) | 3 | 4° → 1.5° | — | — |"
 
 
 def test_flexible_arm_figures_skip_a_missing_run_or_signal(tmp_path, drawn):
@@ -952,7 +980,7 @@ def test_variants_section_per_plant_and_task_beside_the_thesis_laws(tmp_path, dr
     )
     lifted = _run((10.0, 0.5, 0.5), controller="norm_optimal", law="norm_optimal", theory={"factor": 1})
     minjerk = _run(
-        (1.0, 0.1), (1.0, 1.0), task="srv02_rigid/minjerk", controller="inversion", law="inversion"
+        (1.0, 0.7), (1.0, 2.3456), task="srv02_rigid/minjerk", controller="inversion", law="inversion"
     )
     drone = _drone(controller="gradient", law="gradient")
     pd = _run()
@@ -964,12 +992,13 @@ def test_variants_section_per_plant_and_task_beside_the_thesis_laws(tmp_path, dr
         (_entry(minjerk, table="Variants"), minjerk),
         (_entry(drone, table="Variants"), drone),
         (_entry(pd, table="Table 3.2"), pd),
+        (_entry(None, controller="adaptive", law="adaptive", table="Table 3.2"), None),
         (_entry(noisy, condition="noise"), noisy),
     ]
     directory = _results(tmp_path / "v", items)
     (directory / "figures").mkdir()
-    for kind in ("tracking", "input"):
-        (directory / "figures" / f"srv02_rigid_sine__model_free_{kind}.png").write_bytes(b"")
+    for name in ("model_free_tracking", "model_free_input", "norm_optimal_error"):
+        (directory / "figures" / f"srv02_rigid_sine__{name}.png").write_bytes(b"")
     text = report.build(directory).read_text()
     section = _section(text, "## Variants")
     assert section == [
@@ -996,7 +1025,7 @@ def test_variants_section_per_plant_and_task_beside_the_thesis_laws(tmp_path, dr
         "",
         VARIANTS_HEADER,
         "|---|---|---|---|---|---|---|---|---|---|",
-        "| inversion (inversion) | 2 | 1° → 0.1° | 0.05° | 1 | 2 + 0 | yes | 0 | — | — |",
+        "| inversion (inversion) | not converged | 1° → 0.7° | 0.35° | 2.35 | 2 + 0 | yes | 0 | — | — |",
         "",
         "![srv02_rigid/minjerk variants convergence](figures/variants__srv02_rigid_minjerk_convergence.png)",
         "",
@@ -1011,11 +1040,13 @@ def test_variants_section_per_plant_and_task_beside_the_thesis_laws(tmp_path, dr
         "| norm_optimal (norm_optimal) | 2 | 10° → 0.5° | 0.25° | 1.25 | 3 + 0 | yes | 0 | — | — |",
         "| qpd (qpd) | — | — | — | — | — | — | — | — | failed |",
         "| pd (pd), thesis | 3 | 10° → 0.5° | 0.25° | 1.25 | 3 + 0 | yes | 0 | — | — |",
+        "| adaptive (adaptive), thesis | — | — | — | — | — | — | — | — | failed |",
         "",
         f"![{RIGID} variants convergence](figures/variants__srv02_rigid_sine_convergence.png)",
         "",
         "Per-run figures — model_free: [tracking](figures/srv02_rigid_sine__model_free_tracking.png), "
-        "[input](figures/srv02_rigid_sine__model_free_input.png); norm_optimal: ",
+        "[input](figures/srv02_rigid_sine__model_free_input.png); "
+        "norm_optimal: [error](figures/srv02_rigid_sine__norm_optimal_error.png)",
         "",
     ]
     convergence = [(c[1], c[2]) for c in drawn if c[1].startswith("variants__")]
@@ -1045,6 +1076,7 @@ def test_variants_section_without_figures(tmp_path):
     run = _run((1.0, 0.1), (1.0, 1.0), controller="inversion", law="inversion")
     entry = _entry(run, table="Variants")
     lines = report.variants_section([(entry, run)], [entry], {entry["stem"]: (run, None)}, tmp_path, None)
+    assert lines[:4] == ["", "## Variants", "", VARIANTS_INTRO]
     assert lines[-8:] == [
         "",
         "### srv02_rigid",
@@ -1059,7 +1091,8 @@ def test_variants_section_without_figures(tmp_path):
 
 def test_a_variant_without_trials_gets_no_figure(tmp_path, drawn):
     empty = _run((), (), controller="inversion", law="inversion", status="interrupted")
-    entry = _entry(empty, table="Variants", law="")
+    entry = _entry(empty, table="Variants")
+    del entry["law"]
     lines = report.variants_section([(entry, empty)], [entry], {}, tmp_path, tmp_path / "figures")
     assert lines[-1] == "| inversion () | — | — | — | — | — | — | — | — | interrupted |"
     assert drawn == []
