@@ -9,9 +9,11 @@ and validated only (100 samples of 2 ms), so the file takes well under a second.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 import pytest
@@ -36,7 +38,8 @@ from ilc_mj.config import (
     task_names,
     task_path,
 )
-from ilc_mj.control.registry import law_names
+from ilc_mj.control.registry import get_law, law_names
+from ilc_mj.env.conditions import format_conditions
 from ilc_mj.errors import ConfigError, UnknownTaskError
 from ilc_mj.plants import nominal_keyframe
 from ilc_mj.resources import tasks_dir
@@ -741,7 +744,13 @@ def test_catalogue_names_and_paths():
     assert config.conditions_path("qdrone") == tasks_dir() / "qdrone" / "conditions.toml"
     with pytest.raises(UnknownTaskError) as err:
         task_path("qdrone/xx")
-    assert err.value.close == ["qdrone/x", "qdrone/xy", "qdrone/xyz"]
+    assert err.value.close == ["qdrone/x", "qdrone/xy", "qdrone/xyz"]  # the 3 closest of 4 or more
+    with pytest.raises(UnknownTaskError) as err:
+        task_path("sine")  # as close as 0.4 (difflib's ratio) counts
+    assert (
+        str(err.value)
+        == "unknown task 'sine'; closest: srv02_flex/sine, srv02_rigid/sine (ilc-mj list shows all)"
+    )
     with pytest.raises(UnknownTaskError) as err:
         task_path("zzzzzzzzzzzzzzzz")
     assert err.value.close == []
@@ -860,6 +869,80 @@ def test_an_error_the_task_file_overrides_is_its_own(catalogue):
     assert str(err.value).startswith("tasks/srv02_rigid/sine.toml: disturbances[0].mass: ")
 
 
+def test_defaults_toml_keys_and_a_plant_without_one(catalogue):
+    text = (catalogue / "defaults.toml").read_text()
+    (catalogue / "defaults.toml").write_text('title = "x"\n' + text)
+    with pytest.raises(ConfigError) as err:
+        load_task("srv02_rigid/sine")
+    assert str(err.value) == (
+        "tasks/srv02_rigid/defaults.toml: title: unknown key (allowed: conditions, control_timestep, "
+        "controllers, deadzone, disturbances, horizon_steps, model, open_loop, sensing, tolerance, "
+        "tolerance_deg)"
+    )
+    (catalogue / "defaults.toml").unlink()
+    (catalogue / "own.toml").write_text(BASE)
+    spec = load_task("srv02_rigid/own")
+    assert spec.layers == ("tasks/srv02_rigid/own.toml",) and list(spec.controllers) == ["mine"]
+    assert spec.controllers["mine"].sources["law"] == "tasks/srv02_rigid/own.toml"
+
+
+def test_a_file_in_a_folder_named_after_another_plant_outside_the_catalogue(files, tmp_path):
+    folder = tmp_path / "gimbal"
+    folder.mkdir()
+    shutil.copy(files["drone"], folder / "drone.toml")
+    spec = load_task(folder / "drone.toml")
+    assert (spec.name, spec.plant) == ("gimbal/drone", "qdrone")
+
+
+def test_shared_controllers_beside_controllers_that_are_no_table():
+    low = Layer("low", "d.toml", {"controllers": {"a": {"law": "pd"}}}, "defaults")
+    top = Layer("top", "w.toml", {"shared_controllers": [], "controllers": 3})
+    raw, _ = merge_layers(TaskLayers("t", "w.toml", "srv02_rigid", (low, top)))
+    assert raw["controllers"] == 3  # parse_task says so: "controllers: must be a table, got 3"
+
+
+def test_parse_task_takes_merged_tables_only(files):
+    raw = {
+        "plant": "srv02_rigid",
+        "control_timestep": 0.002,
+        "horizon_steps": 10,
+        "tolerance": 0.01,
+        "controllers": {"c": {"law": "pd"}},
+    }
+    spec = config.parse_task(raw, "n", "w.toml")
+    assert (spec.name, spec.source, spec.layers) == ("n", "w.toml", ())
+    assert spec.controllers["c"].sources["gamma"] == LAW_DEFAULT
+    assert spec.controllers["c"].sources["law"] == "w.toml"
+    assert spec.controllers["c"].sources["tolerance"] == "the task's tolerance (w.toml)"
+    with pytest.raises(ConfigError) as err:
+        config.parse_task({**raw, "shared_controllers": []}, "n", "w.toml")
+    assert str(err.value).startswith("w.toml: shared_controllers: unknown key (allowed: conditions, ")
+    with pytest.raises(ConfigError) as err:
+        config.parse_task({**raw, "plant": None}, "n", "w.toml")
+    assert str(err.value) == (
+        "w.toml: plant: unknown plant None (known: gimbal, qdrone, srv02_flex, srv02_rigid)"
+    )
+
+
+def test_sources_of_tolerances_and_of_values_read_from_the_task(files):
+    deg = load_task(files["base"], tolerance_deg=1.0).controllers["mine"]
+    assert deg.sources["tolerance"] == f"the task's tolerance ({OVERRIDE})"
+    own = load_task(files["base"], **{"controllers.mine.tolerance": 0.01}).controllers["mine"]
+    assert (own.tolerance, own.sources["tolerance"]) == (0.01, OVERRIDE)
+    given = load_task("srv02_flex/sine", **{"controllers.adaptive_oracle.oracle_b_r": 0.1})
+    oracle = given.controllers["adaptive_oracle"]
+    assert (oracle.gains.oracle_b_r, oracle.sources["oracle_b_r"]) == (0.1, OVERRIDE)
+    assert oracle.gains.oracle_b_l == given.deadzone.b_l  # the others still read from [deadzone]
+
+
+def test_conditions_reach_the_task(files):
+    spec = load_task(files["base"], **{"conditions.seed": 4, "conditions.noise.servo_angle.std": 0.001})
+    assert spec.conditions.seed == 4 and spec.conditions.noise["servo_angle"].std == 0.001
+    assert error(files["base"], **{"conditions.seed": -1}) == (
+        "{f}: conditions.seed: must be an integer >= 0, got -1"
+    )
+
+
 def test_blame_keeps_errors_of_other_files():
     task = TaskLayers(
         "t", "t.toml", "srv02_rigid", (Layer("d", "d.toml", {}, "defaults"), Layer("t.toml", "t.toml", {}))
@@ -879,6 +962,8 @@ def test_blame_keeps_errors_of_other_files():
     assert str(bare) == "t.toml: bad"
     deep = config._blame(ConfigError("t.toml: a", "", "bad"), task, {("a",): "d"})
     assert str(deep) == "d.toml: a: bad"
+    upper = config._blame(ConfigError("t.toml: X1", "", "bad"), task, {("X1",): "d"})
+    assert str(upper) == "d.toml: X1: bad"
 
 
 # --- named condition sets --------------------------------------------------------------
@@ -929,6 +1014,12 @@ def test_condition_sets(conditions_file):
     assert robustness_plan("srv02_rigid") == {"tasks": ["sine"], "controllers": ["pd"], "conditions": []}
     spec = load_task("srv02_rigid/sine", **condition_overrides("srv02_rigid", "noise"))
     assert spec.conditions.seed == 3
+
+
+def test_a_conditions_file_without_robustness(conditions_file):
+    conditions_file.write_text("[quiet]\nseed = 1\n")
+    assert robustness_plan("srv02_rigid") == {"tasks": [], "controllers": [], "conditions": []}
+    assert condition_note("srv02_rigid", "loud") == ""
 
 
 def test_without_a_conditions_file(conditions_file):
@@ -1025,6 +1116,31 @@ def test_show_prints_every_value_with_its_source(tmp_path):
     ]
 
 
+def test_show_a_spec_built_in_python_with_no_sources_and_its_conditions(files):
+    spec = load_task(
+        files["base"],
+        **{
+            "conditions.noise.servo_angle.std": 0.001,
+            "controllers.mine.thesis.claim": "x",
+            "controllers.mine.expect.converged_within": 3,
+        },
+    )
+    bare = dataclasses.replace(spec.controllers["mine"], sources={})
+    lines = describe_task(
+        dataclasses.replace(spec, controllers=MappingProxyType({"mine": bare}))
+    ).splitlines()
+    assert len(format_conditions(spec.conditions)) == 2
+    assert lines[3:5] == [f"  conditions: {line}" for line in format_conditions(spec.conditions)]
+    assert lines[5] == f"[mine] law pd: {get_law('pd').summary}  ()"
+    rows = lines[6:-2]
+    assert [row.split()[0] for row in rows] == ["gamma", "r", "iterations", "tolerance", "table", "baseline"]
+    tol = "0.6° (0.010471975511965976 rad)"  # the widest value
+    values = [repr(bare.gains.gamma), repr(bare.gains.r), "10", tol, '""', "False"]
+    assert [row[14:] for row in rows] == [f"{v:<{len(tol)}}  " for v in values]
+    assert lines[-2].startswith("  expect      converged_within = 3, ") and lines[-2].endswith("  ()")
+    assert lines[-1] == "  thesis      claim  ()"
+
+
 def test_show_a_drone_task_in_task_units(files):
     lines = describe_task(
         load_task(files["drone"], **{"controllers.mine.expect.converged_within": 2})
@@ -1036,3 +1152,5 @@ def test_show_a_drone_task_in_task_units(files):
     ]
     assert "  thesis" not in "\n".join(lines)
     assert lines[-1].startswith("  expect")
+    lines = describe_task(load_task(files["drone"])).splitlines()
+    assert lines[-1] == "  expect              -  (none)"
