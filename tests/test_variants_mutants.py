@@ -359,6 +359,9 @@ def test_inversion_rejects_a_negative_eps_only():
         v.inversion_update(col(0, 0), col(1, 1), FIRST_ORDER, 1.0, -0.5)
     # ε = 0 on a dense G: least squares, exact on the invertible G2
     np.testing.assert_allclose(v.inversion_update(col(0, 0), col(1, 3), G2, 1.0, 0.0), col(1, 2), atol=1e-14)
+    # two channels (lifted rows k·p + i): each is G2⁻¹ of its own error, [1, 1] → [1, 0], [1, 3] → [1, 2]
+    out = v.inversion_update(np.zeros((2, 2)), np.array([[1.0, 1.0], [1.0, 3.0]]), G2_TWIN, 1.0, 0.0)
+    np.testing.assert_allclose(out, [[1.0, 1.0], [0.0, 2.0]], atol=1e-14)
 
 
 # --- constrained ---------------------------------------------------------------------------------
