@@ -20,6 +20,7 @@ import io
 import math
 import os
 import shutil
+import string
 import tempfile
 from pathlib import Path
 
@@ -235,7 +236,17 @@ def test_parse_set_raises_only_config_errors(items):
     assert out is None or all(isinstance(k, str) for k in out)
 
 
-_KEY = st.from_regex(r"[a-z_][a-z0-9_]{0,8}(\.[a-z_][a-z0-9_]{0,8}){0,2}", fullmatch=True)
+def _word(head: str, tail: str, max_tail: int) -> st.SearchStrategy[str]:
+    """A character of ``head`` then up to ``max_tail`` of ``tail``: the strings of the regex
+    ``[head][tail]{0,max_tail}``, cheaper to draw than ``st.from_regex``'s."""
+    return st.builds(str.__add__, st.sampled_from(head), st.text(tail, max_size=max_tail))
+
+
+_LOWER = string.ascii_lowercase + "_"
+# [a-z_][a-z0-9_]{0,8}(\.[a-z_][a-z0-9_]{0,8}){0,2}: one to three dotted segments
+_KEY = st.lists(_word(_LOWER, _LOWER + string.digits, 8), min_size=1, max_size=3).map(".".join)
+_LETTERS = string.ascii_letters + "_"
+_BARE_WORD = _word(_LETTERS, _LETTERS + string.digits + "./:-", 12)  # [A-Za-z_][A-Za-z0-9_./:-]{0,12}
 
 
 @given(key=_KEY, value=st.one_of(st.integers(), st.floats(allow_nan=False), st.booleans()))
@@ -247,7 +258,7 @@ def test_parse_set_reads_toml_literals(key, value):
     assert parse_set([f"{key}={text}"]) == {key: value}
 
 
-@given(key=_KEY, word=st.from_regex(r"[A-Za-z_][A-Za-z0-9_./:-]{0,12}", fullmatch=True))
+@given(key=_KEY, word=_BARE_WORD)
 def test_parse_set_bare_word_is_a_string(key, word):
     """key=word (not a TOML literal) is the string word; a TOML literal word keeps its value."""
     value = parse_set([f"{key}={word}"])[key]
@@ -577,6 +588,10 @@ def no_running():
     patch = pytest.MonkeyPatch()
     for name in [n for n in vars(cli) if n.startswith("_cmd_") and callable(getattr(cli, n))]:
         patch.setattr(cli, name, lambda args: 0)
+    # One parser (built after the stubs, so that it dispatches to them) for every case:
+    # parse_args keeps no state in it, and building it was 9/10 of a case's time.
+    parser = cli.build_parser()
+    patch.setattr(cli, "build_parser", lambda: parser)
     yield
     patch.undo()
 
