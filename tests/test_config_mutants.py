@@ -39,6 +39,7 @@ from ilc_mj.config import (
     task_path,
 )
 from ilc_mj.control.registry import get_law, law_names
+from ilc_mj.env import references
 from ilc_mj.env.conditions import format_conditions
 from ilc_mj.errors import ConfigError, UnknownTaskError
 from ilc_mj.plants import nominal_keyframe
@@ -97,6 +98,7 @@ def error(path: Path, **overrides) -> str:
 # --- every error of a task file: (overrides, whole message) ----------------------------
 
 LAWS = ", ".join(law_names())
+TYPES = ", ".join(references.TYPES)
 NAME_RULE = (
     "controller names are file names: letters, digits, _ and - (starting with a letter or digit), "
     "at most 64 characters, got"
@@ -249,6 +251,10 @@ RIGID_ERRORS = [
         "{f}: disturbances[0].signal: frequency: give exactly one of 'frequency' (Hz) or 'omega' (rad/s)",
     ),
     (
+        {"disturbances": [{"type": "force", "body": "bar", "z": {"type": "cosine"}}]},
+        f"{{f}}: disturbances[0].z: type: unknown trajectory type 'cosine' (known: {TYPES})",
+    ),
+    (
         {"disturbances": [{"type": "force", "body": "bar", "y": math.inf}]},
         "{f}: disturbances[0].y: its value is not finite at t = 0 s: inf",
     ),
@@ -363,6 +369,7 @@ RIGID_ERRORS = [
 ]
 
 
+@pytest.mark.filterwarnings("error")  # one line: no numpy overflow warning beside it
 @pytest.mark.parametrize(
     "overrides, message", RIGID_ERRORS, ids=[m.split(": ", 2)[1] for _, m in RIGID_ERRORS]
 )
@@ -884,6 +891,18 @@ def test_defaults_toml_keys_and_a_plant_without_one(catalogue):
     spec = load_task("srv02_rigid/own")
     assert spec.layers == ("tasks/srv02_rigid/own.toml",) and list(spec.controllers) == ["mine"]
     assert spec.controllers["mine"].sources["law"] == "tasks/srv02_rigid/own.toml"
+
+
+def test_data_files_are_found_beside_the_file_that_names_them(catalogue, tmp_path, monkeypatch):
+    (catalogue / "u.csv").write_text("t,u\n" + "".join(f"{k * 0.1:g},0.5\n" for k in range(8)))
+    with open(catalogue / "defaults.toml", "a") as f:
+        f.write('\n[open_loop.servo_voltage]\ntype = "samples"\nfile = "u.csv"\ncolumn = "u"\n')
+    (catalogue / "own.toml").write_text(BASE)
+    monkeypatch.chdir(tmp_path)  # not the folder of either file
+    assert load_task("srv02_rigid/own").open_loop["servo_voltage"].evaluate(0.1) == pytest.approx(0.5)
+    assert (
+        load_task(tasks_dir() / "srv02_rigid" / "measured.toml").reference["servo_angle"].evaluate(0.0) == 0.0
+    )
 
 
 def test_a_file_in_a_folder_named_after_another_plant_outside_the_catalogue(files, tmp_path):
