@@ -9,6 +9,7 @@ and validated only (100 samples of 2 ms), so the file takes well under a second.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import shutil
@@ -277,6 +278,11 @@ RIGID_ERRORS = [
         {"controllers.mine.law": "pdd"},
         f"{{f}}: controllers.mine.law: unknown law 'pdd' (known: {LAWS}; closest: pd, qpd)",
     ),
+    (
+        {"controllers.mine.law": "gimbal_inv"},  # the 3 closest of 4
+        f"{{f}}: controllers.mine.law: unknown law 'gimbal_inv' (known: {LAWS}; "
+        "closest: gimbal_ilc, gimbal_inversion, gimbal_gradient)",
+    ),
     ({"controllers.mine.law": 3}, f"{{f}}: controllers.mine.law: unknown law 3 (known: {LAWS})"),
     (
         {"controllers.mine.law": "zzzzzz"},
@@ -511,6 +517,10 @@ def test_numbers_of_numpy_types_are_numbers_and_numpy_bools_are_not(files):
     assert error(files["base"], control_timestep=np.bool_(True)).startswith(
         "{f}: control_timestep: must be a number in (0, 1] s, got "
     )
+
+
+def test_one_iteration_is_enough(files):
+    assert load_task(files["base"], **{"controllers.mine.iterations": 1}).controllers["mine"].iterations == 1
 
 
 def test_horizon_bound_is_inclusive(files, monkeypatch):
@@ -926,11 +936,22 @@ def test_parse_task_takes_merged_tables_only(files):
         "control_timestep": 0.002,
         "horizon_steps": 10,
         "tolerance": 0.01,
-        "controllers": {"c": {"law": "pd"}},
+        "controllers": {"c": {"law": "pd", "r": -0.1, "expect": {"converged_within": 2, "tolerance": 0.1}}},
+        "deadzone": {"actuators": ["servo_voltage"], "b_r": 0.2},
     }
+    before = copy.deepcopy(raw)
     spec = config.parse_task(raw, "n", "w.toml")
+    assert raw == before  # the caller's table is not touched
     assert (spec.name, spec.source, spec.layers) == ("n", "w.toml", ())
     assert spec.controllers["c"].sources["gamma"] == LAW_DEFAULT
+    assert spec.controllers["c"].sources["r"] == "w.toml"  # no sources: every value is the file's
+    deg = {
+        **raw,
+        "controllers": {"c": {"law": "pd", "expect": {"converged_within": 2, "tolerance_deg": 1.0}}},
+    }
+    before = copy.deepcopy(deg)
+    assert config.parse_task(deg, "n", "w.toml").controllers["c"].expect.tolerance == math.radians(1.0)
+    assert deg == before
     assert spec.controllers["c"].sources["law"] == "w.toml"
     assert spec.controllers["c"].sources["tolerance"] == "the task's tolerance (w.toml)"
     with pytest.raises(ConfigError) as err:
