@@ -111,7 +111,9 @@ def _channel_plot(
             )
         ax.set_ylabel(f"{names[c]} [{units[c]}]" if units[c] else names[c])
         ax.grid(True, alpha=0.3)
-    axes[0].set_title(_title(run, what, title), fontsize=9)
+    # y given: the title is not re-placed above the axes' decorations on every draw (a
+    # fifth of a figure's drawing time; nothing is drawn above the top panel)
+    axes[0].set_title(_title(run, what, title), fontsize=9, y=1.0)
     axes[0].legend(fontsize=7, loc="best", ncol=min(4, len(chosen) + 1))
     axes[-1].set_xlabel("time [s]")
     return _finish(fig, path)
