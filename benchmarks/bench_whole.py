@@ -10,9 +10,10 @@
    dead-zone, input disturbances and wind forces (``benchmarks/bench_step.py``'s
    ``_applied_inputs``) — replayed on its task's model as a plain ``mujoco.mj_step`` loop
    (``bench_step._raw``), CPU seconds of this process.
-3. The ratio bench CPU / raw CPU (target 3×, issue 12), and the jobs with the largest ratio
-   of their wall time to their raw physics (where the rest goes: start-up, figures, the
-   scene recorder, model-based laws' linearisations, the writing of results).
+3. The ratio bench CPU / raw CPU (target 3×, issue 12); of it, the start-up of the bench's
+   processes, every run's per-run figures and its saving (each redone in this process, CPU),
+   and the rest (the trials, the laws' updates, the scene, the report); and the jobs with
+   the largest ratio of their wall time to their raw physics.
 
 ``--reference`` also runs the same bench with ``--path dm_control`` and compares the two run
 by run (``benchmarks/compare_results.py``): identical results, and the reference's CPU.
@@ -39,6 +40,7 @@ import numpy as np  # noqa: E402
 from bench_step import _applied_inputs, _raw  # noqa: E402
 
 import ilc_mj  # noqa: E402
+from ilc_mj.bench import figures as figs  # noqa: E402
 from ilc_mj.bench.layout import finished_runs, read_summary  # noqa: E402
 from ilc_mj.config import load_task  # noqa: E402
 
@@ -101,6 +103,22 @@ def raw_seconds(directory: Path) -> dict[str, float]:
     return out
 
 
+def output_seconds(directory: Path) -> tuple[float, float]:
+    """Returns the CPU seconds of what every finished run writes besides its physics, redone
+    here: its per-run figures (``figures.run_figures``, as each bench job draws them) and its
+    saved arrays and JSON (``Run.save``)."""
+    figures = saving = 0.0
+    summary = read_summary(directory)
+    with tempfile.TemporaryDirectory() as tmp:
+        for entry, run, _ in finished_runs(directory, summary):
+            start = time.process_time()
+            figs.run_figures(run, Path(tmp), entry["stem"])
+            middle = time.process_time()
+            run.save(Path(tmp), entry["stem"])
+            figures, saving = figures + middle - start, saving + time.process_time() - middle
+    return figures, saving
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", action="append", help="only these tasks (ilc-mj bench --tasks)")
@@ -121,16 +139,21 @@ def main() -> int:
         raw_total = sum(raw.values())
         jobs, counts = len(summary["jobs"]), summary.get("counts")
         print(f"\nilc-mj bench: {jobs} runs ({counts}), {summary.get('workers')} workers")
-        print(f"{'':28s} {'wall s':>8s} {'CPU s':>8s} {'CPU / raw':>10s}")
-        print(f"{'raw physics (mj_step loop)':28s} {'':8s} {raw_total:8.1f} {1.0:10.2f}")
+        print(f"{'':38s} {'wall s':>8s} {'CPU s':>8s} {'CPU / raw':>10s}")
+        print(f"{'raw physics (mj_step loop)':38s} {'':8s} {raw_total:8.1f} {1.0:10.2f}")
         ratio = cpu / raw_total
-        print(f"{'bench (auto: fast path)':28s} {wall:8.1f} {cpu:8.1f} {ratio:10.2f}  (target ≤ {TARGET})")
+        print(f"{'bench (auto: fast path)':38s} {wall:8.1f} {cpu:8.1f} {ratio:10.2f}  (target ≤ {TARGET})")
         processes = 1 + (summary.get("workers") or 1) * (len(summary["jobs"]) > 1)
         start = processes * startup_cpu()
         label = f"  of which start-up ({processes} × imports)"
-        print(f"{label:28s} {'':8s} {start:8.1f} {start / raw_total:10.2f}")
+        print(f"{label:38s} {'':8s} {start:8.1f} {start / raw_total:10.2f}")
+        figures, saving = output_seconds(root / "fast")
+        for label, value in (("per-run figures (redrawn)", figures), ("saving the runs (redone)", saving)):
+            print(f"{'  of which ' + label:38s} {'':8s} {value:8.1f} {value / raw_total:10.2f}")
+        rest = cpu - start - figures - saving
+        print(f"{'  the rest: trials, updates':38s} {'':8s} {rest:8.1f} {rest / raw_total:10.2f}")
         if ref is not None:
-            print(f"{'bench (dm_control path)':28s} {ref[0]:8.1f} {ref[1]:8.1f} {ref[1] / raw_total:10.2f}")
+            print(f"{'bench (dm_control path)':38s} {ref[0]:8.1f} {ref[1]:8.1f} {ref[1] / raw_total:10.2f}")
         print("\nlargest job wall time / its raw physics CPU:")
         walls = {e["stem"]: e.get("wall_time_s") or 0.0 for e in summary["jobs"]}
         worst = sorted(raw, key=lambda s: -walls[s] / max(raw[s], 1e-9))[:8]
