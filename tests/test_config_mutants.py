@@ -745,9 +745,11 @@ def test_read_toml_errors(tmp_path):
         with pytest.raises(ConfigError) as err:
             read_toml(path)
         assert str(err.value).replace(str(path), "{f}") == message
+        assert (err.value.where, err.value.key) == (str(path), "")  # the whole file is blamed
     with pytest.raises(ConfigError) as err:
         read_toml(tmp_path / "none.toml")
     assert str(err.value) == f"{tmp_path / 'none.toml'}: cannot read: No such file or directory"
+    assert err.value.key == ""
     (tmp_path / "ok.toml").write_text("a = 1\n[b]\nc = 'x'\n")
     assert read_toml(tmp_path / "ok.toml") == {"a": 1, "b": {"c": "x"}}
 
@@ -829,6 +831,7 @@ def test_read_layers_errors(source, overrides, message):
     with pytest.raises(ConfigError) as err:
         read_layers(tasks_dir().parent / source, **overrides)
     assert str(err.value) == message
+    assert (err.value.where, err.value.key) == (source, "" if "not a task" in message else "plant")
 
 
 # --- errors blamed on the file their key came from -------------------------------------
