@@ -803,6 +803,7 @@ def test_flexible_arm_section_rows_ratios_and_thesis_figures(tmp_path, drawn):
     items = [(_entry(r, table="Figs 3.19–3.23"), r) for r in (with_inv, without, other)]
     directory = _results(tmp_path / "flex", items)
     text = report.build(directory).read_text()
+    assert text.startswith("# ilc_mj benchmark — r1\n") and "\n## Figs 3.19–3.23\n" in text
     block = _section(text, f"### {FLEX}: dead-zone inverse, tip deflection, thesis Figs 3.19–3.23")
     # the block, then the table's own figures (those of every task in it)
     assert block[-13] == "![Figs 3.19–3.23 convergence](figures/figs_3_19_3_23_convergence.png)"
@@ -1176,6 +1177,12 @@ def test_compare_report_over_conditions_has_the_matrix_and_no_comparison_figure(
     )
     assert json.loads((directory / mx.MATRIX_JSON).read_text())["title"] == "compare c"
     assert drawn == [] and "Not finished" not in text and "![" not in text
+    assert "# ilc_mj compare — c\n\n" in text and INTRO + "\n\n## Comparison\n\n| task |" in text
+    with_maps = _section(report.build(directory).read_text(), "## Matrix")
+    assert [line for line in with_maps if line.startswith("![")] == [
+        f"![{m.title}](matrix/{m.key}.png)" for m in mx.METRICS
+    ]
+    assert not any(c[0] == "plot_comparison" for c in drawn)
 
 
 def test_compare_report_without_trials_draws_no_comparison(tmp_path, drawn):
@@ -1221,7 +1228,9 @@ def test_sweep_report_reads_its_summary_only_and_resumes_with_sweep(tmp_path, mo
     summary = _sweep_summary()
     layout.write_summary(directory, summary, {e["stem"]: e for e in summary["jobs"]})
     drew = []
-    monkeypatch.setattr(report.sw, "write_figures", lambda s, d: drew.append(Path(d)))
+    monkeypatch.setattr(report.sw, "write_figures", lambda s, d: drew.append((s["sweep"], Path(d))))
+    (directory / report.FIGURES).mkdir()
+    (directory / report.FIGURES / "sweep_map.png").write_bytes(b"")  # drawn before: not linked
     text = report.build(directory, figures=False).read_text()
     summary = layout.read_summary(directory)
     expected = report._header(summary, directory) + report.sw.report_lines(summary, directory, False)
@@ -1229,6 +1238,68 @@ def test_sweep_report_reads_its_summary_only_and_resumes_with_sweep(tmp_path, mo
     expected += [f"Run `ilc-mj sweep --resume {directory}` to finish them."]
     assert text == "\n".join(expected) + "\n"
     assert "## Sweep" in text and "| 0 | 0.5 | complete | 3 | 0.5 |" in text
-    assert drew == []
+    assert drew == [] and "![sweep]" not in text
+    text = report.build(directory).read_text()
+    assert drew == [(summary["sweep"], directory)]
+    assert "\n\n![sweep](figures/sweep_map.png)\n" in text
+
+
+# --- what the first pass with the tests above left -------------------------------------------
+
+
+def test_cells_with_4_significant_digits_show_3():
+    run = _run((10.0, 0.5), (1.0, 2.3456), tolerance=1.2345 * DEG)
+    entry = _entry(run)
+    del entry["thesis"], entry["tolerance"]  # a job of an older bench: the run's tolerance
+    header, rows = report.table_rows([(entry, run)])
+    assert header == ["task", "controller", *HEADER_TAIL]
+    assert rows[0][2:9] == ["2", "1.23°", "10°", "0.5°", "0.25°", "2.35", "2"]
+    assert report._tolerance_cell(None, {"tolerance": 1.2345 * DEG, "angular": [True]}) == "1.23°"
+
+
+def test_a_job_without_thesis_numbers_beside_one_with_them():
+    with_thesis = _entry(_run(), thesis={"simulation_iterations": 10})
+    without = _entry(_run(controller="p"))
+    del without["thesis"]  # a summary written before jobs carried the key
+    header, rows = report.table_rows([(with_thesis, _run()), (without, _run(controller="p"))])
+    assert header[2] == "thesis: simulation iterations"
+    assert [r[2] for r in rows] == ["10", "—"]
+
+
+def test_a_summary_without_kind_is_a_bench_s(tmp_path):
+    summary = {"jobs": [], "created": "x"}
+    assert report._header(summary, tmp_path)[0] == f"# ilc_mj benchmark — {tmp_path.name}"
+    assert report._header(summary, tmp_path)[-1] == INTRO
+
+
+def test_bench_report_without_figures_draws_none_and_asks_for_them_as_told(tmp_path, drawn):
+    variant = _run(controller="inversion", law="inversion")
+    flex = _flex("adaptive_dz", (8.0, 1.0), s=(2.0, 1.0), tip=(0.004, 0.002))
+    pd = _run()
+    items = [
+        (_entry(variant, table="Variants"), variant),
+        (_entry(flex, table="Figs 3.19–3.23"), flex),
+        (_entry(pd), pd),  # Other runs: after the Variants section
+    ]
+    directory = _results(tmp_path / "b", items)
+    text = report.build(directory, figures=False).read_text()
+    assert drawn == [] and "![" not in text and "*Fig" not in text
+    heads = [line for line in text.splitlines() if line.startswith("## ")]
+    assert heads == ["## Figs 3.19–3.23", "## Variants", "## Other runs"]
+    # figures: the missing per-run ones by default, all of them or none as told
     report.build(directory)
-    assert drew == [directory]
+    assert [c[1] for c in drawn if c[0] == "run_figures"] == [
+        "srv02_flex_sine__adaptive_dz",
+        "srv02_rigid_sine__pd",
+    ]
+    drawn.clear()
+    report.build(directory, run_figures=True)
+    assert [c[1] for c in drawn if c[0] == "run_figures"] == [
+        "srv02_flex_sine__adaptive_dz",
+        "srv02_rigid_sine__pd",
+    ]
+    drawn.clear()
+    for png in (directory / report.FIGURES).glob("*_tracking.png"):
+        png.unlink()
+    report.build(directory, run_figures=False)
+    assert [c for c in drawn if c[0] == "run_figures"] == []
