@@ -11,6 +11,7 @@ import os
 import platform
 import stat
 import subprocess
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -500,3 +501,13 @@ def test_provenance_records_the_seed_of_the_trial_varying_conditions():
     overrides = {"conditions.seed": 5, "conditions.noise.servo_angle.std": 0.001}
     spec = ilc_mj.load_task("srv02_rigid/sine", **overrides)
     assert results.provenance(spec, "pd", 3, overrides)["seed"] == 5
+
+
+def test_provenance_of_a_spec_without_conditions_has_no_seed():
+    """provenance() reads what it needs off the spec; one without trial-varying conditions
+    (a spec-like object of a plug-in) records no seed instead of failing."""
+    spec = SimpleNamespace(
+        layers=(), reference={}, open_loop={}, controllers={"pd": SimpleNamespace(law="pd")}
+    )
+    made = results.provenance(spec, "pd", 2)
+    assert made["seed"] is None and made["task_files"] == {} and made["overrides"] == {}
