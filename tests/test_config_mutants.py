@@ -948,6 +948,8 @@ def test_parse_task_takes_merged_tables_only(files):
     assert (spec.name, spec.source, spec.layers) == ("n", "w.toml", ())
     assert spec.controllers["c"].sources["gamma"] == LAW_DEFAULT
     assert spec.controllers["c"].sources["r"] == "w.toml"  # no sources: every value is the file's
+    own = {**raw, "controllers": {"c": {"law": "pd", "tolerance": 0.2}}}
+    assert config.parse_task(own, "n", "w.toml").controllers["c"].sources["tolerance"] == "w.toml"
     deg = {
         **raw,
         "controllers": {"c": {"law": "pd", "expect": {"converged_within": 2, "tolerance_deg": 1.0}}},
