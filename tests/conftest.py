@@ -11,16 +11,14 @@ from __future__ import annotations
 
 import copy
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-from ilc_mj.config import load_task  # noqa: E402 - after MUJOCO_GL: no display is opened
-from ilc_mj.run.results import Run  # noqa: E402
-from ilc_mj.run.runner import run_controller  # noqa: E402
-from ilc_mj.testing import assert_converges  # noqa: E402
+if TYPE_CHECKING:
+    from ilc_mj.run.results import Run
 
 
 def run_group(task: str) -> pytest.MarkDecorator:
@@ -74,12 +72,20 @@ class RunCache:
 
     def run(self, task: str, controller: str, iterations: int, **overrides: Any) -> Run:
         """``run_controller(load_task(task, **overrides), controller, iterations)``."""
+        # ilc_mj is imported where a run is made, not at the top of this file: pytest-xdist's
+        # controller process loads this file too, runs no test, and would import ilc_mj (~2 s)
+        # before it starts the workers
+        from ilc_mj.config import load_task
+        from ilc_mj.run.runner import run_controller
+
         key = ("run", task, controller, iterations, tuple(sorted(overrides.items())))
         return self._once(key, lambda: run_controller(load_task(task, **overrides), controller, iterations))
 
     def converges(self, task: str, controller: str, **overrides: Any) -> Run:
         """``assert_converges(task, controller, **overrides)`` (the pinned iteration and
         tolerance of the task's ``[expect]`` table), on the run :meth:`run` makes."""
+        from ilc_mj.testing import assert_converges  # see run()
+
         key = ("converges", task, controller, tuple(sorted(overrides.items())))
 
         def make() -> Run:
