@@ -64,16 +64,29 @@ def _blueprint(path):
     return views, parts, panel
 
 
+def _style(path, entity, column):
+    """The value of a series style column (``SeriesLines:names``, ``…:colors``) of an
+    entity: static, or in the first row of its data chunk (a finished run's)."""
+    for chunk in _chunks(path, entity):
+        batch = chunk.to_record_batch()
+        if column in batch.schema.names:
+            cells = [c for c in batch.column(column).to_pylist() if c is not None]
+            if cells:
+                return cells[-1] if chunk.is_static else cells[0]
+    return None
+
+
 def _static_names(path):
-    """{entity: [series names]} of every SeriesLines / SeriesPoints in the recording."""
+    """{entity: [series names]} of every SeriesLines / SeriesPoints in the recording,
+    static or in the first row of a data chunk."""
     out = {}
     for chunk in _chunks(path):
-        if not chunk.is_static:
-            continue
         batch = chunk.to_record_batch()
         for col in ("SeriesLines:names", "SeriesPoints:names"):
             if col in batch.schema.names:
-                out[chunk.entity_path] = batch.column(col).to_pylist()[-1]
+                cells = [c for c in batch.column(col).to_pylist() if c is not None]
+                if cells:
+                    out[chunk.entity_path] = cells[-1] if chunk.is_static else cells[0]
     return out
 
 
@@ -96,16 +109,17 @@ def test_recording_has_the_entities_and_timelines(logged):
     for name in ("tracking/deg", "error/deg", "input/V", "signals/s"):
         assert f"{P}/{name}/trials" in contents["entities"], name
     assert f"{P}/metrics" in contents["entities"]
-    assert f"{P}/scene/trials/boxes" in contents["entities"]
+    assert f"{P}/scene/trials" in contents["entities"]
+    assert f"{P}/scene/world" in contents["entities"]
     assert f"{P}/info" in contents["entities"]
-    assert f"{P}/convergence/deg/lines" in contents["entities"]
+    assert f"{P}/convergence/deg" in contents["entities"]
     assert len(rr.chunk.RrdReader(str(path)).blueprints()) == 1, "a file gets one blueprint"
 
 
 def test_a_plot_is_one_chunk_of_columns_with_the_shown_trials_values(logged):
     path, run, _, _ = logged
-    data = [c for c in _chunks(path, f"{P}/tracking/deg/trials") if not c.is_static]
-    assert len(data) == 1, "a plot's series must arrive as one send_columns chunk"
+    data = _chunks(path, f"{P}/tracking/deg/trials")
+    assert len(data) == 1 and not data[0].is_static, "a plot's series and style: one send_columns chunk"
     chunk = data[0]
     assert chunk.num_rows == run.t.shape[0]
     assert chunk.timeline_names == ["sim_time"]
@@ -153,15 +167,15 @@ def test_every_run_opens_with_its_convergence_plot_drawn(logged):
             shown = _resolve(conv[0], entities)
             assert shown and set(shown) <= static, "convergence data must not depend on a timeline"
         outputs = [o for o, un in zip(r.outputs, r.display_units(), strict=True) if un == units[0]]
-        lines = _chunks(path, f"{prefix}/convergence/{units[0]}/lines")
-        assert len(lines) == 1, "lines and dots: one static chunk"
-        batch = lines[0].to_record_batch()
+        plot = _chunks(path, f"{prefix}/convergence/{units[0]}")
+        assert len(plot) == 1, "lines, dots and labels: one static chunk"
+        batch = plot[0].to_record_batch()
         strips = batch.column("LineStrips2D:strips").to_pylist()[-1]
         # a max |e| and an RMS e line of K points per output (grid and dashes have 2)
         assert sum(len(s) == r.iterations for s in strips) == 2 * len(outputs)
-        assert len(batch.column("Points2D:positions").to_pylist()[-1]) == r.iterations * len(outputs)
-        labels = _chunks(path, f"{prefix}/convergence/{units[0]}/labels")
-        text = labels[0].to_record_batch().column("Points2D:labels").to_pylist()[-1]
+        dots = [s for s in strips if len(s) == 2 and np.isclose(s[1][0] - s[0][0], rrlog.DOT_W)]
+        assert len(dots) == r.iterations * len(outputs), "a max |e| dot per iteration and output"
+        text = batch.column("Points2D:labels").to_pylist()[-1]
         assert any(t.startswith("tolerance ") for t in text)
         assert all(any(t.startswith(f"{o} ") for t in text) for o in outputs)
 
@@ -192,9 +206,8 @@ def test_series_names_are_unique_in_every_view_and_name_the_trials(logged):
 
 def test_trials_are_coloured_apart_and_the_reference_stands_out(logged):
     path, *_ = logged
-    style = [c for c in _chunks(path, f"{P}/tracking/deg/trials") if c.is_static][0].to_record_batch()
-    colours = style.column("SeriesLines:colors").to_pylist()[-1]
-    widths = style.column("SeriesLines:widths").to_pylist()[-1]
+    colours = _style(path, f"{P}/tracking/deg/trials", "SeriesLines:colors")
+    widths = _style(path, f"{P}/tracking/deg/trials", "SeriesLines:widths")
     assert len(set(colours)) == 4  # reference, trials 1, 2, 3
     assert widths[0] > max(widths[1:]), "the reference is a wide band under the trials"
     assert colours[0] & 0xFF < 255, "… and translucent"
@@ -202,18 +215,30 @@ def test_trials_are_coloured_apart_and_the_reference_stands_out(logged):
 
 def test_time_axes_span_each_run_s_own_horizon(logged):
     """Every trial plot's x axis is its run's horizon (the drone's is shorter than the
-    arm's here), not the longest run's."""
+    arm's here), not the longest run's: a plot has no x range of its own, so it fits its
+    data, and the data of the entities it shows spans its run's horizon alone."""
     path, run, _, drone = logged
     views, _, _ = _blueprint(path)
+    entities = rrlog.recording_contents(path)["entities"]
     horizons = set()
     for r in (run, drone):
         prefix = rrlog.entity_prefix(r.task, r.controller)
         plots = [v for v in views.values() if v.get("class") == "TimeSeries" and v["origin"] == prefix]
         assert plots
         horizon_ns = round(r.t.shape[0] * r.dt * 1e9)
+        step_ns = round(rrlog.series_stride(r.t.shape[0], r.dt) * r.dt * 1e9)
         horizons.add(horizon_ns)
         for v in plots:
-            assert v["time_range"] == {"start": 0, "end": horizon_ns}, v["name"]
+            assert "time_range" not in v, f"{v['name']}: an x range of its own"
+            times = [
+                t
+                for e in _resolve(v, entities)
+                for c in _chunks(path, e)
+                if not c.is_static
+                for t in c.to_record_batch().column("sim_time").cast("int64").to_pylist()
+            ]
+            assert times, v["name"]
+            assert min(times) == 0 and horizon_ns - step_ns <= max(times) < horizon_ns, v["name"]
     assert len(horizons) == 2, "the two runs' horizons differ: a test that can tell them apart"
 
 
@@ -296,7 +321,7 @@ def test_run_rrd_writes_the_finished_run_with_earlier_trials_ghosted(tmp_path, c
     names = _static_names(rrd)
     assert names[f"{p}/tracking/deg/trials"] == ["reference", "trial 1", "trial 2", "trial 4"]
     ghost = round(255 * rrlog.GHOST_ALPHA)
-    alphas = [int(v) & 0xFF for v in _scene_colours(rrd, f"{p}/scene/trials/boxes")]
+    alphas = [int(v) & 0xFF for v in _scene_colours(rrd, f"{p}/scene/trials")]
     n = len(alphas) // 3  # trials 1, 2, 4 side by side
     assert set(alphas[: 2 * n]) == {ghost} and ghost not in alphas[2 * n :]
     views, _, _ = _blueprint(rrd)

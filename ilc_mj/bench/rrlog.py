@@ -10,24 +10,30 @@ and ``iteration`` (sequence, trials from 1). Entities of one run, under
 ``/<task>/<controller>`` (e.g. ``/srv02_rigid/sine/pd``), ``<u>`` a unit (``deg``, ``m``,
 ``V``, ``N``), one view each:
 
-``tracking/<u>/reference``            y_d as dotted markers (SeriesPoints)
 ``tracking|error|input/<u>/trials``   the shown trials (1, 2, last) of a finished run as
                                       columns of one entity, named ``trial k`` (``x trial
-                                      k`` when a view holds several channels); a live run
-                                      logs ``…/trial_<iii>``, one entity per trial
-``error/<u>/tolerance``               ± the convergence tolerance
+                                      k`` when a view holds several channels), the
+                                      reference y_d (tracking) and ± the tolerance
+                                      (error) included, their style in the first row; a
+                                      live run logs ``…/reference``, ``…/tolerance`` and
+                                      ``…/trial_<iii>``, one entity per trial
 ``signals/<name>/…``                  the controller's own signals, likewise
-``metrics/*``                         max |e|, RMS e, max |u|, tolerance: a row per
+``metrics``                           max |e|, RMS e, max |u|, tolerance: a row per
                                       iteration (``iteration`` timeline)
-``convergence/<u>/*``                 static 2D plot of max |e| and RMS e per iteration
+``convergence/<u>``                   static 2D plot of max |e| and RMS e per iteration
                                       on a log scale (rerun plots have no log axis), so
                                       it shows whatever timeline is selected
-``scene/trial_<iii>/<shape>``         every geom of a trial, per shape type, posed in
-                                      world coordinates on ``sim_time``; ``path``: the
-                                      trajectory of the part that moves most; earlier
+``scene/trials``                      a finished run's shown trials, every geom posed
+                                      in world coordinates on ``sim_time`` (one archetype
+                                      per shape type) and each trial's tip path; earlier
                                       trials are translucent ghosts in their trial colour
-``scene/world/<shape>``               the world body's geoms (static)
+                                      (a live run: ``scene/trial_<iii>/<shape>``)
+``scene/world``                       the world body's geoms (static), every shape type
 ``info``                              a TextDocument: the run's summary
+
+What a web viewer's load time grows with is the number of chunks (about 20 ms each here,
+whatever their size; half of a bench recording's are the blueprint's), so each entity is
+sent as one chunk where it can be: values and style together, shape types side by side.
 
 Trial colours are the same in plots and scene (:data:`TRIAL_COLOURS`). Series are sent
 with ``send_columns`` (never per step), decimated by an integer stride to about
@@ -54,6 +60,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -634,6 +641,8 @@ class Recording:
             self.stream.spawn(default_blueprint=blueprint)
         else:
             self.stream.connect_grpc(connect or None, default_blueprint=blueprint)
+        # One ViewCoordinates for the whole recording: every scene in it is z-up.
+        self.stream.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
 
     def send_blueprint(self, blueprint: rrb.Blueprint) -> None:
         """Makes ``blueprint`` the recording's active and default layout."""
@@ -685,6 +694,31 @@ class Recording:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         self.close(keep=exc_type is None)
+
+
+class FirstRow:
+    """A component column of ``n`` rows holding ``column``'s values at the first row and
+    nothing (null) at the others: a series' style (names, colours, widths) sent in the
+    same ``send_columns`` chunk as its values. The viewer carries a row's style forward,
+    and the recording saves the static chunk a separate ``log(..., static=True)`` costs
+    (a web viewer's load time grows with the number of chunks, not bytes:
+    ``benchmarks/view_recording.py``)."""
+
+    def __init__(self, column: rr.ComponentColumn, n: int):
+        self.column, self.n = column, n
+
+    def component_descriptor(self) -> rr.ComponentDescriptor:
+        return self.column.component_descriptor()
+
+    def as_arrow_array(self) -> pa.Array:
+        values = self.column.component_batch.as_arrow_array()
+        offsets = np.concatenate([[0], np.full(self.n, len(values))]).astype(np.int32)
+        return pa.ListArray.from_arrays(pa.array(offsets), values, mask=pa.array(np.arange(self.n) > 0))
+
+
+def first_row(columns: Iterable[rr.ComponentColumn], n: int) -> list[FirstRow]:
+    """Every column of an archetype's ``columns(...)`` at the first of ``n`` rows only."""
+    return [FirstRow(c, n) for c in columns]
 
 
 def series_stride(n: int, dt: float) -> int:
@@ -742,18 +776,22 @@ class RunLogger:
             [_rgba(CHANNEL_COLOURS[c % len(CHANNEL_COLOURS)], alpha) for c in range(len(names))],
         )
 
-    def _log_static(self, run: Run) -> None:
-        if self._static_done:
-            return
-        s, p = self.stream, self.prefix
+    def _metric_names(self, run: Run) -> list[str]:
         out = [with_unit(o, u) for o, u in zip(run.outputs, self.out_units, strict=True)]
         inp = [with_unit(a, u) for a, u in zip(run.actuators, self.in_units, strict=True)]
         names = [f"max|e| {o}" for o in out] + [f"rms e {o}" for o in out] + [f"max|u| {a}" for a in inp]
         if run.tolerance is not None:
             names += [f"tolerance {o}" for o in out]
-        s.log(f"{p}/metrics", rr.SeriesLines(names=names), static=True)
-        # One ViewCoordinates for the whole recording: every scene below is z-up.
-        s.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        return names
+
+    def _log_static(self, run: Run, metric_names: bool = True) -> None:
+        """The run's static parts: the metrics' names (a live run; a finished run's go
+        with its metrics, :meth:`_log_metrics`), the scene's world geoms."""
+        if self._static_done:
+            return
+        s, p = self.stream, self.prefix
+        if metric_names:
+            s.log(f"{p}/metrics", rr.SeriesLines(names=self._metric_names(run)), static=True)
         if self.geometry is not None:
             # The world body's geoms (a housing, a stand) do not move: log them once.
             _log_world(s, f"{p}/scene/world", self.geometry)
@@ -913,10 +951,10 @@ class RunLogger:
             columns=rr.Scalars.columns(scalars=np.array([tol, tol])),
         )
 
-    def _log_metrics(self, run: Run, first: int, last: int | None = None) -> None:
+    def _log_metrics(self, run: Run, first: int, last: int | None = None, named: bool = False) -> None:
         """The metrics of trials ``first`` to ``last`` (default: ``first`` alone), one row
         each on ``iteration``, in one chunk: max |e|, RMS e per output, max |u| per
-        actuator, the tolerance per output."""
+        actuator, the tolerance per output (``named``: their names in the first row)."""
         last = first if last is None else last
         trials = np.arange(first, last + 1)
         index = [rr.TimeColumn("iteration", sequence=trials)]
@@ -926,16 +964,17 @@ class RunLogger:
         if run.tolerance is not None:
             values.append(np.tile(run.tolerance * self.scale, (len(trials), 1)))
         data = np.concatenate(values, axis=1)
-        self.stream.send_columns(p, indexes=index, columns=rr.Scalars.columns(scalars=data))
+        columns = [*rr.Scalars.columns(scalars=data)]
+        if named:
+            columns += first_row(rr.SeriesLines.columns(names=self._metric_names(run)), len(trials))
+        self.stream.send_columns(p, indexes=index, columns=columns)
 
     def log_convergence(self, run: Run) -> None:
         """Draws max |e| and RMS e per iteration on a log scale, one static 2D plot per
         output unit (see :func:`convergence_plot`)."""
         for unit, chans in _groups(self.out_units):
-            base = f"{self.prefix}/convergence/{_slug(unit)}"
-            for name, arch in convergence_plot(run, unit, chans, self.scale).items():
-                archs = arch if isinstance(arch, list) else [arch]
-                self.stream.log(f"{base}/{name}", *archs, static=True)  # one chunk each
+            path = f"{self.prefix}/convergence/{_slug(unit)}"
+            self.stream.log(path, *convergence_plot(run, unit, chans, self.scale), static=True)
 
     def _log_scene(self, trial: int, poses: TrialPoses) -> None:
         g = self.geometry
@@ -966,7 +1005,7 @@ class RunLogger:
         scene, every trial's metrics, the convergence plot, the summary and its
         :class:`RunView`."""
         shown = tuple(t for t in (self.shown or scene_trials(run.iterations)) if t <= run.iterations)
-        self._log_static(run)
+        self._log_static(run, metric_names=not run.iterations)
         stride = 1 if self.full_rate else series_stride(run.t.shape[0], run.dt)
         t_rec = run.t[::stride]
         index = self._indexes(t_rec)
@@ -987,13 +1026,20 @@ class RunLogger:
                 lab, col, tol = self._tolerance_style(run, unit, groups[unit])
                 labels, colours, widths = labels + lab, colours + col, widths + [1.0, 1.0]
                 values.append(np.tile(tol, (t_rec.shape[0], 1)))
-            path = f"{self.prefix}/{tail}/trials"
-            self.stream.log(path, rr.SeriesLines(names=labels, colors=colours, widths=widths), static=True)
+            # values and style in one chunk (the style in the first row)
+            style = rr.SeriesLines.columns(
+                names=labels, colors=np.array(colours, dtype=np.uint8), widths=widths
+            )
             self.stream.send_columns(
-                path, indexes=index, columns=rr.Scalars.columns(scalars=np.concatenate(values, axis=1))
+                f"{self.prefix}/{tail}/trials",
+                indexes=index,
+                columns=[
+                    *rr.Scalars.columns(scalars=np.concatenate(values, axis=1)),
+                    *first_row(style, t_rec.shape[0]),
+                ],
             )
         if run.iterations:
-            self._log_metrics(run, 1, run.iterations)
+            self._log_metrics(run, 1, run.iterations, named=True)
         kept = [t for t in shown if scene is not None and t in scene.trials]
         if kept and self.geometry is not None:
             self._log_scene_trials(scene, kept, shown)
@@ -1003,9 +1049,12 @@ class RunLogger:
         self.log_view(finished_view(run, scene if self.geometry is not None else None, len(views), shown))
 
     def _log_scene_trials(self, scene: Scene, kept: Sequence[int], shown: Sequence[int]) -> None:
-        """The shown trials' bodies in one entity per shape type (``scene/trials/<shape>``,
-        the trials' geoms side by side each frame; earlier trials as ghosts in their
-        colour) and their tip paths in one (``scene/trials/path``)."""
+        """The shown trials' bodies and tip paths in one entity, ``scene/trials``: every shape
+        type's archetype side by side (the trials' geoms next to each other each frame;
+        earlier trials as ghosts in their colour), the poses in one temporal chunk, sizes,
+        colours and paths in one static chunk. A viewer's load time grows with the number
+        of chunks, not bytes (``benchmarks/view_recording.py``): one entity per shape type
+        cost two chunks each."""
         g = self.geometry
         base = f"{self.prefix}/scene/trials"
         m = min(scene.trials[t].t.shape[0] for t in kept)
@@ -1016,6 +1065,8 @@ class RunLogger:
         }
         index = self._indexes(subs[kept[0]].t)
         frames = len(subs[kept[0]].t)
+        columns: list[Any] = []
+        shapes: list[Any] = []
         for kind, geoms in _moving_geoms(g).items():
             if not geoms:
                 continue
@@ -1023,9 +1074,8 @@ class RunLogger:
             pos = np.concatenate([c[0] for c in cols], axis=1).reshape(-1, 3)  # frame-major
             quat = np.concatenate([c[1] for c in cols], axis=1).reshape(-1, 4)
             key = "translations" if kind == "capsules" else "centers"
-            columns = _shape_cls(kind).columns(**{key: pos, "quaternions": quat})
             n = len(geoms) * len(kept)
-            self.stream.send_columns(f"{base}/{kind}", indexes=index, columns=columns.partition([n] * frames))
+            columns += _shape_cls(kind).columns(**{key: pos, "quaternions": quat}).partition([n] * frames)
             sizes = _size_columns(g, kind, geoms)
             colours = []
             for t in kept:
@@ -1040,21 +1090,21 @@ class RunLogger:
                 k: v if isinstance(v, str) else np.concatenate([np.asarray(v)] * len(kept))
                 for k, v in sizes.items()
             }
-            self.stream.log(
-                f"{base}/{kind}", _shape_cls(kind).from_fields(**tiled, colors=colours), static=True
-            )
+            shapes.append(_shape_cls(kind).from_fields(**tiled, colors=colours))
+        if columns:
+            self.stream.send_columns(base, indexes=index, columns=columns)
         paths = [(t, _tip_path(g, subs[t])) for t in kept]
         paths = [(t, p) for t, p in paths if p is not None]
         if paths:
-            self.stream.log(
-                f"{base}/path",
+            shapes.append(
                 rr.LineStrips3D(
                     [p for _, p in paths],
                     colors=[_rgba(trial_colour(list(shown).index(t), len(shown))) for t, _ in paths],
                     radii=[-1.5],
-                ),
-                static=True,
+                )
             )
+        if shapes:
+            self.stream.log(base, *shapes, static=True)
 
     def log_view(self, view: RunView) -> None:
         """Registers ``view`` for the recording: its closing blueprint and its property."""
@@ -1111,16 +1161,18 @@ def summary_markdown(run: Run) -> str:
 # --- the convergence plot --------------------------------------------------------------------
 
 PLOT_W, PLOT_H = 300.0, 150.0  # the convergence plot's box, in its own 2D units
+DOT_W = 1.5  # length of a max |e| dot's strip, same units (drawn 3 px thick: a dot)
 
 
-def convergence_plot(run: Run, unit: str, chans: Sequence[int], scale: np.ndarray) -> dict[str, Any]:
+def convergence_plot(run: Run, unit: str, chans: Sequence[int], scale: np.ndarray) -> list[Any]:
     """Returns the static 2D archetypes of a log-scale plot of max |e| (thick, dots) and
     RMS e (thin) against the iteration for output channels ``chans`` (display units), with
     decade grid lines, the tolerance (dashed), iteration ticks and, right of the box, a
     legend: each channel's last max |e|. x: iteration 1..K across ``PLOT_W``; y: log10 of
-    the value, down the screen (2D views have y down). Two entities, all channels in each
-    (a viewer loads few entities fast): ``lines`` (the lines and the max |e| dots, one
-    static chunk) and ``labels``."""
+    the value, down the screen (2D views have y down). Two archetypes of one entity, all
+    channels in each (one static chunk: a viewer's load time grows with the chunks): a
+    LineStrips2D (the lines, and the max |e| dots as short strips) and a Points2D
+    (the labels)."""
     k = run.iterations
     mx = run.max_error[:, chans] * scale[chans]
     rms = run.rms_error[:, chans] * scale[chans]
@@ -1174,23 +1226,23 @@ def convergence_plot(run: Run, unit: str, chans: Sequence[int], scale: np.ndarra
         text.append(f"tolerance {tol:.3g} {unit}".rstrip())
         l_col.append(_rgba(TOLERANCE_COLOUR))
     keep = [i for i, t in enumerate(text) if t]
-    return {
-        "lines": [
-            rr.LineStrips2D(strips, colors=s_col, radii=s_rad),
-            rr.Points2D(
-                np.concatenate([xy(it, mx[:, j]) for j in range(len(chans))]),
-                colors=[c for c in colours for _ in it],
-                radii=[-3.0],
-            ),
-        ],
-        "labels": rr.Points2D(
+    # max |e| dots: short thick strips (a zero-length strip is not drawn), so that lines,
+    # dots and labels are two archetypes of one entity: one static chunk per plot.
+    dot = np.array([[-DOT_W / 2, 0.0], [DOT_W / 2, 0.0]])
+    for j, c in enumerate(colours):
+        strips += [p + dot for p in xy(it, mx[:, j])]
+        s_col += [c] * k
+        s_rad += [-3.0] * k
+    return [
+        rr.LineStrips2D(strips, colors=s_col, radii=s_rad),
+        rr.Points2D(
             [at[i] for i in keep],
             colors=[l_col[i] for i in keep],
             radii=[-1.0],
             labels=[text[i] for i in keep],
             show_labels=True,
         ),
-    }
+    ]
 
 
 def convergence_bounds() -> rrb.VisualBounds2D:
@@ -1285,43 +1337,32 @@ def _tip_path(g: SceneGeometry, poses: TrialPoses) -> np.ndarray | None:
 
 
 def _log_world(stream: rr.RecordingStream, path: str, g: SceneGeometry) -> None:
-    """Logs the world body's geoms (static), one entity per shape type."""
+    """Logs the world body's geoms (static) as one entity, every shape type's archetype
+    side by side: one chunk."""
     still = TrialPoses(
         np.zeros(1), np.zeros((1, len(g.bodies), 3)), np.tile([1.0, 0, 0, 0], (1, len(g.bodies), 1))
     )
     by_kind: dict[str, list[int]] = {}
     for j in np.flatnonzero(g.geom_body == 0):
         by_kind.setdefault(_kind(g.geom_type[j]), []).append(int(j))
+    shapes = []
     for kind, geoms in by_kind.items():
         pos, quat = zip(*(_geom_world(g, still, j, _offset(g, j)) for j in geoms), strict=True)
         key = "translations" if kind == "capsules" else "centers"
         colours = [_rgba(np.round(g.geom_rgba[j, :3] * 255), float(g.geom_rgba[j, 3])) for j in geoms]
-        stream.log(
-            f"{path}/{kind}",
+        shapes.append(
             _shape_cls(kind).from_fields(
                 **_size_columns(g, kind, geoms),
                 **{key: np.concatenate(pos)},
                 quaternions=_xyzw(np.concatenate(quat)),
                 colors=colours,
-            ),
-            static=True,
+            )
         )
+    if shapes:
+        stream.log(path, *shapes, static=True)
 
 
 # --- blueprints ------------------------------------------------------------------------------
-
-
-def _horizon_range(horizon: float) -> rr.TimeRange:
-    """0 to a run's own horizon (s), whatever the longest run of the recording."""
-    return rr.TimeRange(
-        start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
-        end=rrb.TimeRangeBoundary.absolute(seconds=max(horizon, 1e-3)),
-    )
-
-
-def _time_axis(horizon: float) -> rrb.TimeAxis:
-    """The x axis of a trial plot: the run's own horizon."""
-    return rrb.TimeAxis(view_range=_horizon_range(horizon))
 
 
 def run_container(view: RunView, name: str | None = None) -> rrb.Container:
@@ -1337,14 +1378,10 @@ def run_container(view: RunView, name: str | None = None) -> rrb.Container:
         return [f"+ {base}/{e}" for e in [*extra, *(f"trial_{i:03d}" for i in view.shown)]]
 
     def ts(contents: list[str], title: str) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(
-            origin=p,
-            contents=contents,
-            name=title,
-            # The x axis alone: its data spans the horizon anyway, and a view's visible
-            # time range would be one more blueprint entity per plot (a thousand in a bench).
-            axis_x=_time_axis(view.horizon),
-        )
+        # No x axis of its own: a plot's x axis fits its data, which is its run's alone
+        # (0 to the horizon), whatever the longest run; an axis_x would be one more
+        # blueprint chunk per plot (about a thousand in a bench recording).
+        return rrb.TimeSeriesView(origin=p, contents=contents, name=title)
 
     right: list[Any] = []
     for u in view.outputs:
