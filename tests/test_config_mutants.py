@@ -390,6 +390,14 @@ def test_every_error_is_one_line_naming_file_key_and_value(files, overrides, mes
 
 DRONE_ERRORS = [
     (
+        {"deadzone.actuators": ["motor"]},
+        "{f}: deadzone.actuators: unknown actuator 'motor' (known: rotor_1, rotor_2, rotor_3, rotor_4)",
+    ),
+    (
+        {"open_loop.rotor_2": {"type": "cosine"}},
+        f"{{f}}: open_loop.rotor_2: type: unknown trajectory type 'cosine' (known: {TYPES})",
+    ),
+    (
         {"tolerance_deg": 1.0},
         "{f}: tolerance_deg: only where every output is an angle (not every one is here); "
         "use 'tolerance', got 1.0",
@@ -551,6 +559,14 @@ def test_reference_and_open_loop_defaults(files):
     held = load_task(files["drone"], **{"open_loop.rotor_1": 2.0})
     assert held.open_loop["rotor_1"].evaluate(1.0) == 2.0
     assert held.open_loop["rotor_2"].evaluate(1.0) == hover["rotor_2"]
+
+
+def test_without_a_keyframe_an_actuator_holds_zero(files, monkeypatch):
+    monkeypatch.setattr(config, "nominal_keyframe", lambda plant: None)
+    drone = load_task(files["drone"])
+    assert {rotor: traj.evaluate(1.0) for rotor, traj in drone.open_loop.items()} == dict.fromkeys(
+        ("rotor_1", "rotor_2", "rotor_3", "rotor_4"), 0.0
+    )
 
 
 def test_disturbances_as_specs(files):
@@ -948,6 +964,10 @@ def test_parse_task_takes_merged_tables_only(files):
     assert (spec.name, spec.source, spec.layers) == ("n", "w.toml", ())
     assert spec.controllers["c"].sources["gamma"] == LAW_DEFAULT
     assert spec.controllers["c"].sources["r"] == "w.toml"  # no sources: every value is the file's
+    assert (
+        dict(config.parse_task({k: v for k, v in raw.items() if k != "controllers"}, "n", "w").controllers)
+        == {}
+    )
     own = {**raw, "controllers": {"c": {"law": "pd", "tolerance": 0.2}}}
     assert config.parse_task(own, "n", "w.toml").controllers["c"].sources["tolerance"] == "w.toml"
     deg = {
