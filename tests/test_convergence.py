@@ -60,6 +60,16 @@ def test_table_3_2_adaptive_tracks_in_trial_1_and_beats_pd(runs):
     assert adaptive.converged_at < pd.converged_at, (adaptive.converged_at, pd.converged_at)
 
 
+@run_group("srv02_rigid/sine")
+def test_make_test_keeps_a_run_group_on_one_worker(request):
+    """``make test`` (``--dist loadgroup``) sends a group's tests to one worker, which makes
+    the group's runs once, only if the node id the worker reports ends with the group's name
+    (tests/conftest.py: what pytest 9.2 changed)."""
+    if not getattr(request.config.option, "loadgroup", False):
+        pytest.skip("not a pytest-xdist worker under --dist loadgroup")
+    assert request.node.nodeid.endswith("@runs:srv02_rigid/sine"), request.node.nodeid
+
+
 def test_feedback_alone_does_not_converge():
     run = run_controller(load_task("srv02_rigid/sine"), "adaptive_off", iterations=2)
     assert run.converged_at is None and np.array_equal(run.max_error[0], run.max_error[1])
