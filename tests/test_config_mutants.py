@@ -591,6 +591,7 @@ def test_disturbances_as_specs(files):
 
 
 def test_deadzone_on_and_off(files):
+    assert load_task(files["base"], deadzone=False).deadzone is None  # off where there is none
     spec = load_task(files["base"], **{"deadzone.actuators": ["servo_voltage"], "deadzone.b_r": 0.3})
     assert spec.deadzone.actuators == ("servo_voltage",) and spec.deadzone.b_r == 0.3
     off = load_task(files["base"], **{"deadzone.actuators": ["servo_voltage"], "deadzone.enabled": False})
@@ -711,6 +712,14 @@ def test_shared_controllers_with_no_plant_layer():
     assert list(raw["controllers"]) == ["b", "c"]
     assert not any(path[:2] == ("controllers", "a") for path in sources)
     assert sources[("controllers", "b", "law")] == "low"
+
+
+def test_a_plant_layer_without_controllers():
+    low = Layer("low", "d.toml", {"control_timestep": 0.01}, "defaults")
+    top = Layer("top", "w.toml", {"shared_controllers": [], "controllers": {"c": {"law": "p"}}})
+    raw, sources = merge_layers(TaskLayers("t", "w.toml", "srv02_rigid", (low, top)))
+    assert raw == {"control_timestep": 0.01, "controllers": {"c": {"law": "p"}}}
+    assert sources[("control_timestep",)] == "low" and sources[("controllers", "c", "law")] == "top"
 
 
 def test_nest_and_switches():
