@@ -414,7 +414,9 @@ def _slug(unit: str) -> str:
 TRIAL_COLOURS = ((86, 156, 255), (64, 200, 120), (255, 150, 40), (230, 80, 200), (240, 220, 70))
 #: Colours of the channels of a multi-channel plot (x, y, z, yaw …); trials fade in alpha.
 CHANNEL_COLOURS = ((240, 90, 90), (80, 210, 110), (90, 150, 255), (230, 190, 60), (200, 120, 240))
-REFERENCE_COLOUR = (235, 235, 235)
+# a mid grey: the wide band shows on the web viewer's light theme and the native dark one alike
+# (a light grey one vanished on white: benchmarks/view_recording.py's screenshots)
+REFERENCE_COLOUR = (128, 128, 128)
 TOLERANCE_COLOUR = (170, 170, 170)
 GHOST_ALPHA = 0.3  # opacity of the bodies of earlier trials in the 3D scene
 
@@ -911,7 +913,7 @@ class RunLogger:
 
     def _reference_style(self, run: Run, chans: list[int]) -> tuple[list[str], list, list[float]]:
         """Names, colours and widths of the reference y_d of channels ``chans``: a wide
-        translucent band under the trials' thin lines (light grey; the channel's colour
+        translucent band under the trials' thin lines (mid grey; the channel's colour
         when a plot holds several channels)."""
         if len(chans) == 1:
             return ["reference"], [_rgba(REFERENCE_COLOUR, 0.6)], [REFERENCE_WIDTH]
