@@ -158,6 +158,10 @@ RIGID_ERRORS = [
         },
         "{f}: reference.servo_angle: its acceleration is not finite at t = 0.052 s: -inf",
     ),
+    (  # A·ω² overflows to inf, times sin(0) = 0: numpy's "invalid value" (no warning shown)
+        {"reference.servo_angle.amplitude": 1e300, "reference.servo_angle.frequency": 1e4},
+        "{f}: reference.servo_angle: its acceleration is not finite at t = 0 s: nan",
+    ),
     (
         {"reference.servo_angle.frequency": 1e306},
         "{f}: reference.servo_angle: its acceleration overflows (a parameter too large)",
