@@ -79,6 +79,9 @@ def test_step():
             "must increase",
         ),
         ("sin(t)", "must be a trajectory table or a number"),
+        # a bare number is a hold: non-finite ones are rejected as a hold table's value is
+        (float("inf"), "reference.y: must be a finite number, got inf"),
+        (float("nan"), "reference.y: must be a finite number, got nan"),
     ],
 )
 def test_bad_tables_are_rejected_in_one_line(table, fragment):
