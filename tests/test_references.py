@@ -79,9 +79,9 @@ def test_step():
             "must increase",
         ),
         ("sin(t)", "must be a trajectory table or a number"),
-        # a bare number is a hold: non-finite ones are rejected as a hold table's value is
-        (float("inf"), "reference.y: must be a finite number, got inf"),
-        (float("nan"), "reference.y: must be a finite number, got nan"),
+        # a bare number is a hold: a non-finite one is rejected here, not built
+        (float("inf"), "reference.y: its value is not finite at t = 0 s: inf"),
+        (float("nan"), "reference.y: its value is not finite at t = 0 s: nan"),
     ],
 )
 def test_bad_tables_are_rejected_in_one_line(table, fragment):

@@ -480,8 +480,8 @@ TYPES = tuple(_BUILDERS)
 def build(table: Any, where: str) -> Trajectory:
     """Builds a trajectory from its TOML table; ``where`` names it in error messages."""
     if isinstance(table, int | float) and not isinstance(table, bool):
-        if not math.isfinite(table):  # as a hold table's value is checked
-            raise ConfigError(where, "", f"must be a finite number, got {table!r}")
+        if not math.isfinite(table):  # the loader's words for a signal that is not finite
+            raise ConfigError(where, "", f"its value is not finite at t = 0 s: {table!r}")
         return Hold(float(table))  # a bare number is a constant
     if not isinstance(table, Mapping):
         raise ConfigError(where, "", f"must be a trajectory table or a number, got {table!r}")
