@@ -318,7 +318,8 @@ def _tolerance(table: Mapping, where: str, prefix: str, angular: bool, default: 
         return default
     else:
         raise ConfigError(where, f"{prefix}tolerance", "is required")
-    if not _is_real(value) or not 0 < value < math.inf:
+    # checked after the conversion too: 5e-324° is 0 rad, a tolerance no run can meet
+    if not _is_real(value) or not 0 < value < math.inf or not float(value) * scale > 0.0:
         raise ConfigError(where, f"{prefix}{key}", f"must be a number > 0 and finite, got {value!r}")
     return float(value) * scale
 
@@ -352,10 +353,12 @@ def _disturbance(table: Any, where: str, prefix: str) -> tuple[DisturbanceSpec, 
     note = table.get("note", "")
     if not isinstance(note, str):
         raise ConfigError(where, f"{prefix}.note", f"must be a string, got {note!r}")
-    target_key = "actuator" if "actuator" in _DISTURBANCE_KEYS[kind] else "body"
+    target_key, article = ("actuator", "an") if "actuator" in _DISTURBANCE_KEYS[kind] else ("body", "a")
     target = table.get(target_key)
     if not isinstance(target, str):
-        raise ConfigError(where, f"{prefix}.{target_key}", f"must name a {target_key}, got {target!r}")
+        raise ConfigError(
+            where, f"{prefix}.{target_key}", f"must name {article} {target_key}, got {target!r}"
+        )
     signals: dict[str, references.Trajectory] = {}
     value = 0.0
     if kind == "input":

@@ -204,7 +204,7 @@ RIGID_ERRORS = [
     ({"disturbances": [{**PAYLOAD, "note": 1}]}, "{f}: disturbances[0].note: must be a string, got 1"),
     (
         {"disturbances": [{**INPUT, "actuator": 3}]},
-        "{f}: disturbances[0].actuator: must name a actuator, got 3",
+        "{f}: disturbances[0].actuator: must name an actuator, got 3",
     ),
     ({"disturbances": [{**PAYLOAD, "body": None}]}, "{f}: disturbances[0].body: must name a body, got None"),
     (
@@ -272,6 +272,8 @@ RIGID_ERRORS = [
     ({"tolerance_deg": 0}, "{f}: tolerance_deg: must be a number > 0 and finite, got 0"),
     ({"tolerance_deg": math.inf}, "{f}: tolerance_deg: must be a number > 0 and finite, got inf"),
     ({"tolerance_deg": math.nan}, "{f}: tolerance_deg: must be a number > 0 and finite, got nan"),
+    # > 0 in degrees but 0 once in radians: a tolerance no run can meet
+    ({"tolerance_deg": 5e-324}, "{f}: tolerance_deg: must be a number > 0 and finite, got 5e-324"),
     ({"tolerance_deg": "x"}, "{f}: tolerance_deg: must be a number > 0 and finite, got 'x'"),
     ({"tolerance_deg": False}, "{f}: tolerance_deg: must be a number > 0 and finite, got False"),
     ({"tolerance": -1e-9}, "{f}: tolerance: must be a number > 0 and finite, got -1e-09"),
