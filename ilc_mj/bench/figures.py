@@ -27,10 +27,15 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from ilc_mj.run.results import Run, atomic_write
 
 DPI = 110
+#: at most TICKS + 1 major ticks per axis of a time plot
+TICKS = 4
+#: tick steps (times a power of ten) as matplotlib's default locator takes them
+STEPS = (1, 2, 2.5, 5, 10)
 #: trial colours, first to last (colour-blind safe: Okabe–Ito)
 TRIAL_COLOURS = ("#E69F00", "#56B4E9", "#009E73", "#CC79A7", "#0072B2", "#D55E00")
 VARIANT_COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#F0E442")
@@ -67,7 +72,8 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
     """Writes ``fig`` as a PNG to ``path`` atomically; returns the path."""
     path = Path(path)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI)
+    # zlib level 1 instead of PIL's 6: 6 % of a figure's CPU for files ~8 % larger
+    fig.savefig(buf, format="png", dpi=DPI, pil_kwargs={"compress_level": 1})
     atomic_write(path, lambda f: f.write(buf.getvalue()))
     return path
 
@@ -110,6 +116,11 @@ def _channel_plot(
                 label=f"trial {i}",
             )
         ax.set_ylabel(f"{names[c]} [{units[c]}]" if units[c] else names[c])
+        # at most TICKS + 1 ticks per axis (matplotlib's default asks for up to 9 on a 7.5 in axis):
+        # each tick is a line, a gridline and a label laid out on every draw, the bulk
+        # of a figure's drawing time (15-20 % less CPU per figure)
+        ax.xaxis.set_major_locator(MaxNLocator(TICKS, steps=STEPS))
+        ax.yaxis.set_major_locator(MaxNLocator(TICKS, steps=STEPS))
         ax.grid(True, alpha=0.3)
     # y given: the title is not re-placed above the axes' decorations on every draw (a
     # fifth of a figure's drawing time; nothing is drawn above the top panel)
