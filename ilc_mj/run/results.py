@@ -36,6 +36,16 @@ from ilc_mj.run import metrics
 FORMAT = 1
 
 
+def savez_fast(file, **arrays: np.ndarray) -> None:
+    """Writes ``arrays`` to ``file`` as ``np.savez_compressed`` does (a zip of ``.npy``
+    members, deflated; ``np.load`` reads it), at zlib level 1 instead of 6: on the bench's
+    runs the files come out the same size within ~1 % for a third less CPU."""
+    with zipfile.ZipFile(file, mode="w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        for name, value in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -267,7 +277,7 @@ class Run:
         arrays.update({f"signal__{k}": v for k, v in self.signals.items()})
         arrays.update({f"probe__{k}": v for k, v in self.probes.items()})
         arrays.update({f"theory__{k}": v for k, v in self.theory.items() if isinstance(v, np.ndarray)})
-        savez = np.savez if checkpoint else np.savez_compressed
+        savez = np.savez if checkpoint else savez_fast
         atomic_write(directory / f"{stem}.npz", lambda f: savez(f, **arrays), sync=not checkpoint)
         path = directory / f"{stem}.json"
         write_json(path, self.summary(), sync=not checkpoint)
