@@ -5,6 +5,7 @@ them. Sign convention and the choices where the thesis is open: that module's do
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
 
@@ -12,7 +13,17 @@ from ilc_mj.control.laws import classic as laws
 
 # --- pure laws -------------------------------------------------------------------------
 # Scalar (float / tuple) functions: the policy calls them at every 2 ms control step, where
-# numpy's per-call overhead on 1–6-element arrays would cost more than the physics.
+# numpy's per-call overhead on 1–6-element arrays would cost more than the physics. For the
+# same reason no generator expressions and no builtin min/max calls: conditional
+# expressions written as CPython's min/max decide (``max(x, lo)`` is ``lo if lo > x else
+# x``, ``min(x, hi)`` is ``hi if hi < x else x``, NaN and signed zeros included), so the
+# results are bitwise those of the plain formulas.
+
+
+def _same_length(a: Vec, b: Vec) -> None:
+    if len(a) != len(b):
+        raise ValueError(f"vectors of different lengths: {len(a)} and {len(b)}")
+
 
 Vec = tuple[float, ...]
 
@@ -38,7 +49,8 @@ def p_reference_accel(
     Θ̂₄ p̈_r + Θ̂₅ ṗ_r + Θ̂₆ p = α·tanh(r) + ŵ_p,  r = ṗ − ṗ_r  (m/s², p in m).
     Θ̂₄ is kept ≥ ε by eq. 3.82; the division uses max(Θ̂₄, ε).
     """
-    return (alpha * math.tanh(r) + w_p - theta[4] * p_dot_r - theta[5] * p) / max(theta[3], eps)
+    m_pp = theta[3]
+    return (alpha * math.tanh(r) + w_p - theta[4] * p_dot_r - theta[5] * p) / (eps if eps > m_pp else m_pp)
 
 
 def regressors(th_dd_r: float, th_dot_r: float, p_dd_r: float, p_dot_r: float, p: float) -> tuple[Vec, Vec]:
@@ -49,7 +61,9 @@ def regressors(th_dd_r: float, th_dot_r: float, p_dd_r: float, p_dot_r: float, p
 
 def tracking_torque(s: float, y_theta: Vec, theta: Vec, w_theta: float, mu: float, beta: float) -> float:
     """Returns the desired actuator output u_d = −μ tanh(βs) + Y_θ Θ̂ − ŵ_θ (eq. 3.79), V."""
-    return -mu * math.tanh(beta * s) + sum(a * b for a, b in zip(y_theta, theta, strict=True)) - w_theta
+    _same_length(y_theta, theta)
+    # sum() from 0 over the products in order: the same additions as Σ_j Y_θ,j Θ̂_j
+    return -mu * math.tanh(beta * s) + sum(map(operator.mul, y_theta, theta)) - w_theta
 
 
 def theta_rate(
@@ -57,16 +71,22 @@ def theta_rate(
 ) -> Vec:
     """Returns Θ̂̇ of eq. 3.82: Θ_u = −(Y_θᵀ s + Y_pᵀ r), and per entry j
     γ·Θ_u,j if Θ̂_j ≥ ε, else γ·√(Θ_u,j² + ε₁) (which pushes Θ̂_j back above ε)."""
-    out = []
-    for th, a, b in zip(theta, y_theta, y_p, strict=True):
-        u = -(a * s + b * r)
-        out.append(gamma * u if th >= eps else gamma * math.sqrt(u * u + eps1))
-    return tuple(out)
+    sqrt = math.sqrt
+    return tuple(
+        [
+            gamma * u if th >= eps else gamma * sqrt(u * u + eps1)
+            for th, u in zip(
+                theta, [-(a * s + b * r) for a, b in zip(y_theta, y_p, strict=True)], strict=True
+            )
+        ]
+    )
 
 
 def theta_step(theta: Vec, rate: Vec, dt: float, bound: float) -> Vec:
     """Returns Θ̂ + Δ·Θ̂̇ (explicit Euler over one control step Δ, s), clipped to [0, bound]."""
-    return tuple(min(max(th + dt * d, 0.0), bound) for th, d in zip(theta, rate, strict=True))
+    moved = [th + dt * d for th, d in zip(theta, rate, strict=True)]
+    floored = [0.0 if 0.0 > x else x for x in moved]  # max(x, 0)
+    return tuple([bound if bound < x else x for x in floored])  # min(x, bound)
 
 
 def smooth_inverse_scalar(u_d: float, xi: Vec, eps0: float) -> float:
@@ -101,12 +121,20 @@ def xi_step(
     ξ̂ = [m̂_r, m̂_r b̂_r, m̂_l, m̂_l b̂_l]; v is the command actually sent (V).
     """
     k = -gamma_dz * s * dt
-    a, b, c, d = (x + k * p for x, p in zip(xi, psi_bar(u_d, v, eps0), strict=True))
+    m_r, mrbr, m_l, mlbl = xi
+    p0, p1, p2, p3 = psi_bar(u_d, v, eps0)
+    a, b, c, d = m_r + k * p0, mrbr + k * p1, m_l + k * p2, mlbl + k * p3
+    # min(max(x, lo), hi) per entry, as conditional expressions (see the top of the module)
+    a = m_min if m_min > a else a
+    b = 0.0 if 0.0 > b else b
+    c = m_min if m_min > c else c
+    lo = -mb_max
+    d = lo if lo > d else d
     return (
-        min(max(a, m_min), m_max),
-        min(max(b, 0.0), mb_max),
-        min(max(c, m_min), m_max),
-        min(max(d, -mb_max), 0.0),
+        m_max if m_max < a else a,
+        mb_max if mb_max < b else b,
+        m_max if m_max < c else c,
+        0.0 if 0.0 < d else d,
     )
 
 
