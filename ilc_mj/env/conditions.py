@@ -50,7 +50,6 @@ from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
-from scipy import signal
 
 from ilc_mj.errors import ConfigError
 from ilc_mj.plants import plant_module
@@ -367,6 +366,10 @@ def effect_rng(seed: int, trial: int, probe: int, effect: str) -> np.random.Gene
 def _lowpass(bandwidth_hz: float, dt: float) -> tuple[np.ndarray, int, float]:
     """Returns (the Butterworth low-pass in second-order sections, the warm-up in samples,
     the std of its output for unit white noise: √Σh² of its impulse response)."""
+    # imported here: scipy.signal costs ~0.9 s at start-up, in every process that imports
+    # the environment, and only band-limited noise needs it
+    from scipy import signal
+
     sos = signal.butter(FILTER_ORDER, bandwidth_hz, btype="low", fs=1.0 / dt, output="sos")
     warm = math.ceil(WARMUP_PERIODS / (bandwidth_hz * dt))
     impulse = np.zeros(4 * warm)
@@ -387,6 +390,8 @@ def band_limited(
         return std * rng.standard_normal(shape)
     sos, warm, unit = _lowpass(float(bandwidth_hz), float(dt))
     white = rng.standard_normal((warm + n, *shape[1:]))
+    from scipy import signal  # imported here: see _lowpass
+
     return signal.sosfilt(sos, white, axis=0)[warm:] * (std / unit)
 
 
