@@ -173,6 +173,27 @@ def test_a_broken_plugin_is_one_line_on_the_command_line(plugin_module, entry_po
     assert "unknown law 'nonesuch'" in capsys.readouterr().err
 
 
+def test_a_plugin_installed_at_run_time_is_seen_after_refresh_plugins(plugin_module, tmp_path, monkeypatch):
+    # the entry points are scanned once per process (registry._scan_entry_points): a
+    # distribution that appears later is unseen until refresh_plugins(), then found and run
+    registry.refresh_plugins()
+    assert "late" not in law_names() and get_law("late") is None
+    info = tmp_path / "late_law-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: late-law\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text(f"[{ENTRY_POINT_GROUP}]\nlate = my_laws:HalfPolicy\n")
+    assert "late" not in law_names()
+    registry.refresh_plugins()
+    try:
+        assert law_names()[-1] == "late" and get_law("late").gains.__name__ == "HalfGains"
+        monkeypatch.undo()  # the scratch directory leaves sys.path
+        assert "late" in law_names()
+        registry.refresh_plugins()
+        assert "late" not in law_names() and get_law("late") is None
+    finally:
+        registry.refresh_plugins()
+
+
 def test_as_law_checks_the_gains_are_a_dataclass():
     class Bad:
         Gains = dict

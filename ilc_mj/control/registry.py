@@ -16,7 +16,9 @@ What an entry point or ``module:Name`` points at is a :class:`Law`, or a policy 
 with class attributes ``Gains`` (its frozen gains dataclass) and ``plants`` (the plant
 names it applies to); the first line of its docstring is its summary. A plug-in that
 cannot be imported or is malformed is a one-line :class:`~ilc_mj.errors.IlcError` naming
-the entry point, raised only when that law is looked up.
+the entry point, raised only when that law is looked up. The installed entry points are
+scanned once per process: after installing a plug-in into a running process, call
+:func:`refresh_plugins`.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import functools
 import importlib
 import importlib.metadata
 from dataclasses import dataclass
+from types import MappingProxyType
 
 from ilc_mj.control.policies.architectures import (
     DroneGradientGains,
@@ -138,12 +141,27 @@ LAWS: dict[str, Law] = {
 ENTRY_POINT_GROUP = "ilc_mj.laws"
 
 
-def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
-    """Returns the group's entry points by name, none loaded (the first of a name wins)."""
+@functools.cache
+def _scan_entry_points() -> MappingProxyType[str, importlib.metadata.EntryPoint]:
+    # scanned once per process: importlib.metadata reads every installed distribution's
+    # metadata (~10 ms), and a task-file error lists the law names; refresh_plugins() rescans
     found: dict[str, importlib.metadata.EntryPoint] = {}
     for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
         found.setdefault(ep.name, ep)
-    return found
+    return MappingProxyType(found)
+
+
+def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
+    """Returns the group's entry points by name, none loaded (the first of a name wins),
+    as installed when this process first asked (:func:`refresh_plugins` to rescan)."""
+    return dict(_scan_entry_points())
+
+
+def refresh_plugins() -> None:
+    """Forgets the scanned entry points and the laws loaded so far: a package installed
+    (or removed) since this process first looked is seen by the next lookup."""
+    _scan_entry_points.cache_clear()
+    get_law.cache_clear()
 
 
 def law_names() -> tuple[str, ...]:
