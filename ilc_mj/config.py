@@ -62,6 +62,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import functools
 import math
 import numbers
 import re
@@ -702,11 +703,31 @@ def parse_task(
 # --- files -----------------------------------------------------------------------------
 
 
+@functools.lru_cache(maxsize=256)
+def _parse_toml(data: bytes) -> MappingProxyType[str, Any]:
+    # keyed by the file's bytes, not its (mtime, size): a file rewritten within the
+    # file system's timestamp tick at the same size (tests edit task files) must not read
+    # stale; reading the bytes is cheap, tomllib's pure-Python parse is not (a task loads
+    # 2-3 files). Errors are not cached (lru_cache does not cache exceptions).
+    return MappingProxyType(tomllib.loads(data.decode()))
+
+
+def _thawed(value: Any) -> Any:
+    """Returns a fresh copy of a parsed TOML value's dicts and lists (the scalars are immutable)."""
+    if isinstance(value, Mapping):
+        return {k: _thawed(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_thawed(v) for v in value]
+    return value
+
+
 def read_toml(path: Path) -> dict[str, Any]:
-    """Reads a TOML file; a syntax error becomes a one-line ConfigError."""
+    """Reads a TOML file (a copy of its table, parsed once per content); a syntax error
+    becomes a one-line ConfigError."""
     try:
         with open(path, "rb") as f:
-            return tomllib.load(f)
+            data = f.read()
+        return _thawed(_parse_toml(data))
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(str(path), "", f"invalid TOML: {err}") from None
     except UnicodeDecodeError as err:  # Latin-1, UTF-16, binary: TOML is UTF-8
