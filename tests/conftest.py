@@ -10,6 +10,8 @@ them to the same worker.
 from __future__ import annotations
 
 import copy
+import importlib.metadata
+import importlib.util
 import os
 from typing import TYPE_CHECKING, Any
 
@@ -101,3 +103,16 @@ class RunCache:
 def runs() -> RunCache:
     """This worker's :class:`RunCache`."""
     return RunCache()
+
+
+@pytest.fixture(scope="session")
+def pip_build_flags() -> list[str]:
+    """``["--no-build-isolation"]`` where this interpreter's setuptools builds wheels itself
+    (setuptools ≥ 70.1, which has bdist_wheel, as the dev extra pins, or ``wheel``
+    installed), else ``[]``: an isolated build sets up a build env per pip call (~1.7 CPU-s)."""
+    try:  # pip runs as this interpreter (sys.executable): its setuptools is this process's
+        version = tuple(int(x) for x in importlib.metadata.version("setuptools").split(".")[:2])
+    except (importlib.metadata.PackageNotFoundError, ValueError):
+        version = (0, 0)
+    ok = version >= (70, 1) or importlib.util.find_spec("wheel") is not None
+    return ["--no-build-isolation"] if ok else []

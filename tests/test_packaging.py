@@ -25,11 +25,22 @@ print(len(names))
 
 
 @pytest.mark.slow
-def test_every_task_loads_from_the_installed_wheel(tmp_path):
+def test_every_task_loads_from_the_installed_wheel(tmp_path, pip_build_flags):
     wheels, target, elsewhere = tmp_path / "wheels", tmp_path / "site", tmp_path / "cwd"
     elsewhere.mkdir()
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(wheels), str(ROOT)],
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--quiet",
+            *pip_build_flags,
+            "-w",
+            str(wheels),
+            str(ROOT),
+        ],
         check=True,
     )
     (wheel,) = wheels.glob("ilc_mj-*.whl")

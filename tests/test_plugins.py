@@ -229,12 +229,11 @@ def test_run_law_on_the_command_line(plugin_module, tmp_path, capsys):
     assert "not both" in capsys.readouterr().err
 
 
-def test_the_example_package_installs_and_scores_from_its_entry_point(tmp_path):
+def test_the_example_package_installs_and_scores_from_its_entry_point(tmp_path, pip_build_flags):
     # pip builds the example as any user's package: into a scratch target that the
     # interpreter (which has ilc_mj) sees through PYTHONPATH; nothing of ilc_mj changes.
     source, target, out = tmp_path / "src", tmp_path / "site", tmp_path / "score"
     shutil.copytree(EXAMPLE, source, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
-    flags = ["--no-build-isolation"] if _can_build_without_isolation() else []
     subprocess.run(
         [
             sys.executable,
@@ -243,7 +242,7 @@ def test_the_example_package_installs_and_scores_from_its_entry_point(tmp_path):
             "install",
             "--no-deps",
             "--quiet",
-            *flags,
+            *pip_build_flags,
             "--target",
             str(target),
             str(source),
@@ -281,11 +280,3 @@ def test_the_example_package_installs_and_scores_from_its_entry_point(tmp_path):
     saved = json.loads((out / "none" / "runs" / "srv02_rigid_sine__pq.json").read_text())
     errors = saved["metrics"]["max_abs_error"]
     assert errors[2][0] < errors[0][0]
-
-
-def _can_build_without_isolation() -> bool:
-    """Whether this interpreter's setuptools builds wheels itself (``wheel`` installed, or
-    setuptools ≥ 70.1, which has bdist_wheel): then pip needs no isolated build env."""
-    probe = "import setuptools, sys; v = tuple(int(x) for x in setuptools.__version__.split('.')[:2]);"
-    probe += "import importlib.util as u; sys.exit(0 if v >= (70, 1) or u.find_spec('wheel') else 1)"
-    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
