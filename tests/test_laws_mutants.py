@@ -5,6 +5,7 @@ sign, index and bound of each equation, on small arrays (milliseconds; the fast 
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 import pytest
@@ -282,6 +283,55 @@ def test_xi_step_eq_3_73_and_its_projection():
     assert neg[2] == pytest.approx(0.5) and neg[3] == pytest.approx(0.0)
     pos = flexible.xi_step(xi, -0.1, 2.0, 400.0, 3.0, 0.05, 0.002, 0.5, 1.5, 0.3)
     assert pos[2] == pytest.approx(1.5) and pos[3] == pytest.approx(-0.3)
+
+
+# The per-step functions clip with conditional expressions instead of min/max (speed); the
+# module promises bitwise the plain formulas' results, signed zeros and NaN included.
+EDGES = (-2.0, -1.0, -0.5, -0.0, 0.0, 0.3, 0.5, 1.0, 1.5, 2.0, math.inf, -math.inf, math.nan)
+
+
+def _bits(values) -> list[bytes]:
+    return [struct.pack("<d", float(x)) for x in values]
+
+
+@pytest.mark.parametrize("x", EDGES)
+def test_theta_step_clips_as_min_max_bitwise(x):
+    bound = 1.5
+    # a rate of −0: Θ̂ + Δ·(−0) is Θ̂ itself, −0 included (+0 would turn −0 into +0)
+    out = flexible.theta_step((x, 0.25), (-0.0, -0.0), 0.002, bound)
+    plain = [min(max(th + 0.002 * -0.0, 0.0), bound) for th in (x, 0.25)]
+    assert _bits(out) == _bits(plain), (out, plain)
+
+
+@pytest.mark.parametrize("x", EDGES)
+def test_xi_step_projects_as_min_max_bitwise(x):
+    m_min, m_max, mb_max = 0.5, 1.5, 1.0
+    # s = 0: no adaptation, ξ̂ is only projected
+    out = flexible.xi_step((x, x, x, x), 0.1, 2.0, 0.0, 3.0, 0.05, 0.002, m_min, m_max, mb_max)
+    plain = (
+        min(max(x, m_min), m_max),
+        min(max(x, 0.0), mb_max),
+        min(max(x, m_min), m_max),
+        min(max(x, -mb_max), 0.0),
+    )
+    assert _bits(out) == _bits(plain), (out, plain)
+
+
+@pytest.mark.parametrize("m_pp", EDGES)
+def test_p_reference_accel_divides_by_max_of_theta4_and_eps_bitwise(m_pp):
+    theta, eps = (0.0, 0.0, 0.0, m_pp, 3.0, 4.0), 0.5
+    out = flexible.p_reference_accel(0.5, 0.1, 0.3, 0.2, theta, 1.5, eps)
+    plain = (1.5 * math.tanh(0.3) + 0.2 - 3.0 * 0.5 - 4.0 * 0.1) / max(m_pp, eps)
+    assert _bits([out]) == _bits([plain])
+
+
+def test_vectors_of_different_lengths_are_refused():
+    with pytest.raises(ValueError, match=r"^vectors of different lengths: 2 and 3$"):
+        flexible.tracking_torque(0.2, (1.0, 2.0), (0.5, 0.25, 1.0), 0.1, 2.0, 3.0)
+    with pytest.raises(ValueError):
+        flexible.theta_rate((1.0, 1.0), (2.0, 3.0), (4.0,), 0.5, 0.25, 2.0, 0.01, 0.04)
+    with pytest.raises(ValueError):
+        flexible.theta_rate((1.0,), (2.0, 3.0), (4.0, 5.0), 0.5, 0.25, 2.0, 0.01, 0.04)
 
 
 def test_learn_disturbance_eq_3_80():
