@@ -332,6 +332,8 @@ def test_vectors_of_different_lengths_are_refused():
         flexible.theta_rate((1.0, 1.0), (2.0, 3.0), (4.0,), 0.5, 0.25, 2.0, 0.01, 0.04)
     with pytest.raises(ValueError):
         flexible.theta_rate((1.0,), (2.0, 3.0), (4.0, 5.0), 0.5, 0.25, 2.0, 0.01, 0.04)
+    with pytest.raises(ValueError):  # Y_θ and Y_p differ, Θ̂ as long as the shorter
+        flexible.theta_rate((1.0,), (2.0, 3.0), (4.0,), 0.5, 0.25, 2.0, 0.01, 0.04)
 
 
 def test_learn_disturbance_eq_3_80():
