@@ -65,7 +65,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from ilc_mj.env import make
-from ilc_mj.run.results import Run, atomic_write
+from ilc_mj.run.results import Run, atomic_write, savez_fast
 
 APPLICATION_ID = "ilc_mj"
 # What a recording keeps (the .npz files keep every sample): sized so that the whole
@@ -217,7 +217,7 @@ class Scene:
             arrays[f"xpos__{i}"] = poses.xpos.astype(np.float32)
             arrays[f"xquat__{i}"] = poses.xquat.astype(np.float32)
         path = Path(path)
-        atomic_write(path, lambda f: np.savez_compressed(f, **arrays))
+        atomic_write(path, lambda f: savez_fast(f, **arrays))  # as a run's arrays are written
         return path
 
     @classmethod
