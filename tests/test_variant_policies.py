@@ -140,6 +140,19 @@ def test_constrained_policy_keeps_the_range_and_beats_clipping():
     np.testing.assert_allclose(no_policy.u_ff, clipped, rtol=0, atol=1e-7 * np.max(np.abs(free)))
 
 
+def test_constrained_policy_inside_the_range_is_the_norm_optimal_policy():
+    # the rigid sine asks for under 1 V: the QP's free optimum is the answer, bitwise the
+    # norm-optimal law's, and OSQP is never called
+    runs, policies = {}, {}
+    for law in ("constrained", "norm_optimal"):
+        spec, env, policies[law] = make_variant(RIGID, law)
+        runs[law] = run_trials(env, policies[law], 3, horizon=N, outputs=spec.outputs, angular=spec.angular)
+    np.testing.assert_array_equal(runs["constrained"].u, runs["norm_optimal"].u)
+    info = policies["constrained"].solver_info
+    assert [(i["iter"], i["status"]) for i in info] == [(0, "free optimum feasible")] * 2
+    assert policies["constrained"]._qp[1]._solver is None
+
+
 def test_model_free_policy_measures_the_adjoint_and_counts_its_probes(rigid_model):
     system, _ = rigid_model
     spec, env, policy = make_variant(RIGID, "model_free", probe_amplitude=2.0)

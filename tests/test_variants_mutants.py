@@ -456,6 +456,83 @@ def test_constrained_with_two_outputs_and_a_q_matrix(kind):
     np.testing.assert_allclose(capped, col(0.2, 0.2), atol=1e-8)
 
 
+@pytest.mark.parametrize("kind", ["dense", "state-space"])
+def test_constrained_free_optimum_inside_the_bounds_skips_osqp(kind):
+    # G2, Q = R = S = 1, u = [1, 0], e = [1, 1]: the free optimum [13, 3]/11 (above) is inside
+    # [−2, 2] and its change 10/11 within a rate of 1: it is the answer, OSQP never set up.
+    qp = v.ConstrainedQP(_both(kind), 2, 1.0, 1.0, 1.0, u_min=-2.0, u_max=2.0, rate=1.0)
+    out = qp.solve(col(1, 0), col(1, 1), 1)
+    np.testing.assert_allclose(out, col(13 / 11, 3 / 11), rtol=0, atol=1e-14)
+    assert qp._solver is None
+    assert qp.info.iter == 0 and qp.info.status == "free optimum feasible"
+    assert qp.info.status_polish is None and qp.info.status_val is None and qp.info.solve_time >= 0.0
+    # it is the norm-optimal update: bitwise the Riccati one on a LinearSystem, the lifted
+    # Cholesky one to round-off on the dense G
+    free = v.norm_optimal_update(col(1, 0), col(1, 1), _both(kind), 1.0, 1.0, 1.0)
+    if kind == "state-space":
+        np.testing.assert_array_equal(out, free)
+    np.testing.assert_allclose(out, free, rtol=0, atol=1e-15)
+    # OSQP's answer to the same QP (free_first off) agrees to its tolerances (no bound active:
+    # nothing to polish, ADMM's 1e-6)
+    forced = v.ConstrainedQP(_both(kind), 2, 1.0, 1.0, 1.0, u_min=-2.0, u_max=2.0, rate=1.0, free_first=False)
+    np.testing.assert_allclose(forced.solve(col(1, 0), col(1, 1), 1), out, rtol=0, atol=1e-6)
+    assert forced.info.status == "solved" and forced.info.iter > 0
+    # a bound crossed at the next solve: OSQP set up then, and its answer is the active one
+    qp.u_max = np.broadcast_to(col(1.0, np.inf), (2, 1))
+    np.testing.assert_allclose(qp.solve(col(1, 0), col(1, 1), 2), col(1.0, 1 / 3), atol=1e-9)
+    assert qp._solver is not None and qp.info.status == "solved"
+
+
+@pytest.mark.parametrize("kind", ["dense", "state-space"])
+def test_constrained_free_optimum_on_a_bound_is_feasible_and_past_it_is_not(kind):
+    # the free optimum [0.6, 0.2] (G2, Q = R = 1, u = 0, e = [1, 1]) exactly on u_max, u_min and
+    # rate = 0.4 holds; one ulp inside any of them sends the QP to OSQP
+    free = v.norm_optimal_update(col(0, 0), col(1, 1), _both(kind), 1.0, 1.0)
+    step = np.diff(free, axis=0)[0, 0]  # −0.4 (the exact free change, to round-off)
+    for bounds, feasible in (
+        ({"u_max": free}, True),
+        ({"u_min": free}, True),
+        ({"rate": abs(step)}, True),
+        ({"u_max": col(np.nextafter(free[0, 0], 0.0), np.inf)}, False),
+        ({"u_min": col(-np.inf, np.nextafter(free[1, 0], 1.0))}, False),
+        ({"rate": np.nextafter(abs(step), 0.0)}, False),
+    ):
+        qp = v.ConstrainedQP(_both(kind), 2, 1.0, 1.0, **bounds)
+        assert qp.feasible(free) is feasible, bounds
+        qp.solve(col(0, 0), col(1, 1), 1)
+        assert (qp.info.status == "free optimum feasible") is feasible, bounds
+
+
+def test_constrained_feasible_refuses_nan_and_checks_every_sample_and_channel():
+    qp = v.ConstrainedQP(G2_TWIN, 2, 1.0, 1.0, u_min=-1.0, u_max=1.0, rate=[0.5, 2.0])
+    assert qp.feasible(np.array([[1.0, -1.0], [0.5, 1.0]]))  # channel 1 changes by 2 = its rate
+    assert not qp.feasible(np.array([[1.0, -1.0], [0.4, 1.0]]))  # channel 0 by 0.6 > 0.5
+    assert not qp.feasible(np.array([[0.0, 0.0], [0.0, 1.5]]))  # above u_max at the last sample
+    assert not qp.feasible(np.array([[0.0, -1.5], [0.0, 0.0]]))  # below u_min at the first
+    assert not qp.feasible(np.array([[0.0, np.nan], [0.0, 0.0]]))
+    no_rate = v.ConstrainedQP(G2_TWIN, 2, 1.0, 1.0, u_min=-1.0, u_max=1.0)
+    assert no_rate.feasible(np.array([[-1.0, 1.0], [1.0, -1.0]]))  # changes of 2: no rate bound
+
+
+def test_constrained_update_passes_free_first_on():
+    # e = [1, 1] on G2, Q = R = 1, no bounds: with free_first the Cholesky step, exact to
+    # round-off (OSQP's ADMM to 1e-6 is what free_first=False gives without polishing)
+    exact = col(0.6, 0.2)
+    out = v.constrained_update(col(0, 0), col(1, 1), G2, 1, 1.0, 1.0, settings={"polishing": False})
+    np.testing.assert_allclose(out, exact, rtol=0, atol=1e-15)
+    osqp = v.constrained_update(
+        col(0, 0),
+        col(1, 1),
+        G2,
+        1,
+        1.0,
+        1.0,
+        settings={"polishing": False, "eps_abs": 1e-3, "eps_rel": 1e-3},
+        free_first=False,
+    )
+    assert 1e-9 < np.max(np.abs(osqp - exact)) < 1e-2
+
+
 def test_constrained_qp_records_the_solver_and_polishes_silently(capfd):
     qp = v.ConstrainedQP(G2, 2, 1.0, 1.0, u_max=col(0.3, np.inf))
     assert qp.info is None

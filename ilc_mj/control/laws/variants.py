@@ -26,7 +26,9 @@ Families (i the iteration):
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 import scipy.linalg
@@ -392,6 +394,10 @@ refinement that makes the result exact to round-off when it succeeds; ``info.sta
 1). Measured on the flexible arm (N = 300): 1e-9 costs 3× the ADMM iterations for the same
 polished result."""
 
+FREE_INFO = {"iter": 0, "status": "free optimum feasible", "status_val": None, "status_polish": None}
+"""What :attr:`ConstrainedQP.info` holds (with ``solve_time``) when the unconstrained optimum
+met every bound and OSQP was not called: no ADMM iterations."""
+
 
 def _stacked_coo(blocks: np.ndarray, row0: np.ndarray, col0: np.ndarray):
     """Returns (rows, cols, vals) of blocks (K, r, c) placed at (row0[k], col0[k])."""
@@ -406,8 +412,18 @@ class ConstrainedQP:
     """Norm-optimal ILC under input bounds: u⁺ = argmin ‖e⁺‖²_Q + ‖u⁺ − u‖²_R + ‖u⁺‖²_S subject
     to u_min ≤ u⁺ ≤ u_max and |u⁺(k+1) − u⁺(k)| ≤ rate (per sample, per channel).
 
-    The QP is set up once (OSQP factors its KKT matrix) and each :meth:`solve` only updates
-    the linear term and the bounds. Two sparse formulations (scipy.sparse):
+    Each :meth:`solve` first takes the unconstrained optimum (the norm-optimal Δu: a
+    Cholesky factor of the dense Hessian, or the Riccati recursion of
+    :func:`riccati_gains` on a LinearSystem, both computed once) and returns it where it
+    meets every bound: the QP is strictly convex in Δu (R + S ≻ 0), so a feasible
+    unconstrained optimum is its solution (every inequality multiplier 0). Only otherwise is
+    OSQP called: the QP is set up at the first such solve (OSQP factors its KKT matrix) and
+    each later solve only updates the linear term and the bounds. On the catalogue's tasks the
+    ±10 V range is never reached, and this costs one Riccati pass against OSQP's 25–1850
+    ADMM iterations (rigid arm, N = 4000: 0.3–1.3 s per update); the result is the
+    norm-optimal update to round-off, where OSQP's (no active set: nothing to polish) is
+    ADMM's, to its tolerances (the catalogue's runs: within 6e-10 relative of it).
+    ``free_first=False`` always calls OSQP. Two sparse formulations (scipy.sparse):
 
     * dense G, condensed: variables Δu (N·m), P = GᵀQG + R + S dense. Memory: P is (N·m)²
       doubles, OSQP's upper triangle and its LDLᵀ factor as much again (N = 4000: ~1 GB peak;
@@ -432,9 +448,11 @@ class ConstrainedQP:
       u_min, u_max: bounds on u⁺, scalars or broadcastable to (N, m), actuator units.
       rate: bound on |u⁺(k+1) − u⁺(k)| (actuator units per sample), scalar or (m,); None: off.
       settings: OSQP settings over :data:`OSQP_SETTINGS`.
+      free_first: try the unconstrained optimum before OSQP (above).
 
     After :meth:`solve`, ``info`` is OSQP's record of it (``iter``, ``status``,
-    ``status_polish``, ``solve_time``, …).
+    ``status_polish``, ``solve_time``, …), or, where the unconstrained optimum was
+    feasible, :data:`FREE_INFO`'s fields with ``solve_time`` its seconds.
     """
 
     def __init__(
@@ -448,10 +466,8 @@ class ConstrainedQP:
         u_max=np.inf,
         rate=None,
         settings: dict | None = None,
+        free_first: bool = True,
     ):
-        import osqp  # imported here: only this law needs the solver
-
-        self._osqp = osqp
         if isinstance(model, np.ndarray):
             p, m = model.shape[0] // n, model.shape[1] // n
         else:
@@ -465,24 +481,36 @@ class ConstrainedQP:
         self.rate = None if rate is None else np.broadcast_to(np.asarray(rate, dtype=float), (m,))
         if self.rate is not None and np.any(self.rate < 0.0):
             raise ValueError(f"ConstrainedQP: rate {rate!r} must be >= 0")
-        nu_vars = n * m
-        box = sparse.hstack(
-            [sparse.identity(nu_vars, format="csc"), sparse.csc_matrix((nu_vars, 0))], format="csc"
-        )
-        if isinstance(model, np.ndarray):
-            self._dense = True
-            self._g = model
+        self.free_first = free_first
+        self._model = model
+        self._settings = {**OSQP_SETTINGS, **(settings or {})}
+        self._dense = isinstance(model, np.ndarray)
+        if self._dense:
             qg = np.einsum("ij,kjc->kic", self.q, model.reshape(n, p, n * m)).reshape(n * p, n * m)
             self._qg = qg
             h = model.T @ qg
             _add_block_diagonal(h, self.r + self.s, n)
-            p_mat = sparse.triu(sparse.csc_matrix(h), format="csc")
+            self._h = h
+        self._free = None  # the unconstrained solver: a Cholesky factor or Riccati gains
+        self._solver = None  # OSQP, set up at the first solve that needs it
+        self.info = None
+
+    def _setup(self) -> None:
+        """Sets OSQP up (its KKT factorisation), with the bounds of u = 0."""
+        import osqp  # imported here: only this law needs the solver
+
+        self._osqp = osqp
+        n, m, p = self.n, self.m, self.p
+        nu_vars = n * m
+        box = sparse.hstack(
+            [sparse.identity(nu_vars, format="csc"), sparse.csc_matrix((nu_vars, 0))], format="csc"
+        )
+        if self._dense:
+            p_mat = sparse.triu(sparse.csc_matrix(self._h), format="csc")
             n_vars = nu_vars
             eq = sparse.csc_matrix((0, n_vars))
         else:
-            self._dense = False
-            system = model.over(n)
-            self._system = system
+            system = self._model.over(n)
             n_x = system.shape[0]
             nz = (n - 1) * n_x  # z_1 … z_{N−1}; z_0 = 0
             n_vars = nu_vars + nz + n * p
@@ -526,11 +554,9 @@ class ConstrainedQP:
             )
         self._a = sparse.vstack(blocks, format="csc")
         self._n_vars = n_vars
-        opts = {**OSQP_SETTINGS, **(settings or {})}
         self._solver = osqp.OSQP()
-        self.info = None
         lo, hi = self._bounds(np.zeros((n, m)))
-        self._solver.setup(p_mat, np.zeros(n_vars), self._a, lo, hi, **opts)
+        self._solver.setup(p_mat, np.zeros(n_vars), self._a, lo, hi, **self._settings)
 
     def _bounds(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Returns OSQP's (l, u) for the variables Δ = u⁺ − u."""
@@ -553,14 +579,43 @@ class ConstrainedQP:
         lin[self._n_vars - e.size :] = -(e @ self.q.T).reshape(-1)
         return lin
 
+    def free_step(self, u: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """Returns the unconstrained optimum Δu (N, m), the norm-optimal step: by the dense
+        Hessian's Cholesky factor, or by the Riccati recursion (its gains computed once)."""
+        if self._dense:
+            if self._free is None:
+                self._free = scipy.linalg.cho_factor(self._h)
+            rhs = self._qg.T @ e.reshape(-1) - (u @ self.s.T).reshape(-1)
+            return scipy.linalg.cho_solve(self._free, rhs).reshape(self.n, self.m)
+        if self._free is None:
+            self._free = riccati_gains(self._model, self.n, self.q, self.r, self.s)
+        return riccati_step(self._free, u, e)
+
+    def feasible(self, u_next: np.ndarray) -> bool:
+        """Returns whether u⁺ (N, m) meets every bound: u_min ≤ u⁺ ≤ u_max and
+        |u⁺(k+1) − u⁺(k)| ≤ rate (False where u⁺ has a NaN)."""
+        inside = bool(np.all(self.u_min <= u_next) and np.all(u_next <= self.u_max))
+        if inside and self.rate is not None:
+            inside = bool(np.all(np.abs(np.diff(u_next, axis=0)) <= self.rate))
+        return inside
+
     def solve(self, u: np.ndarray, e: np.ndarray, iteration: int) -> np.ndarray:
         """Returns u⁺ (N, m) for the trial's input u (N, m) and error e (N, p).
 
         Raises IlcError naming the iteration and OSQP's status unless the QP was solved.
         """
         u = np.asarray(u, dtype=float)
+        e = np.asarray(e, dtype=float)
+        if self.free_first:
+            start = time.perf_counter()
+            u_next = u + self.free_step(u, e)
+            if self.feasible(u_next):
+                self.info = SimpleNamespace(**FREE_INFO, solve_time=time.perf_counter() - start)
+                return u_next
+        if self._solver is None:
+            self._setup()
         lo, hi = self._bounds(u)
-        self._solver.update(q=self._linear_term(u, np.asarray(e, dtype=float)), l=lo, u=hi)
+        self._solver.update(q=self._linear_term(u, e), l=lo, u=hi)
         res = self._solver.solve(raise_error=False)
         self.info = res.info
         if res.info.status_val != self._osqp.SolverStatus.OSQP_SOLVED:
@@ -583,10 +638,11 @@ def constrained_update(
     u_max=np.inf,
     rate=None,
     settings: dict | None = None,
+    free_first: bool = True,
 ) -> np.ndarray:
     """Constrained norm-optimal ILC, one update (:class:`ConstrainedQP`; a policy keeps the
-    object to reuse OSQP's factorisation across iterations)."""
-    qp = ConstrainedQP(model, u.shape[0], q, r, s, u_min, u_max, rate, settings)
+    object to reuse its factorisations across iterations)."""
+    qp = ConstrainedQP(model, u.shape[0], q, r, s, u_min, u_max, rate, settings, free_first)
     return qp.solve(u, e, iteration)
 
 

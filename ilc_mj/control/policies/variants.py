@@ -316,9 +316,10 @@ class ConstrainedGains(NormOptimalGains):
     """Norm-optimal ILC under the actuator range (OSQP, state-space QP): the weights of
     :class:`NormOptimalGains`, the bounds from the actuator range (through the nominal
     dead-zone with the inverse on), ``rate``: |u⁺(k+1) − u⁺(k)| ≤ rate (V per sample),
-    none by default. Time and memory grow like N·n_x²: ~1 s per update for the rigid arm
-    (N = 4000), minutes for the flexible arm's 20000 samples — run it there with a shorter
-    horizon."""
+    none by default. Where the norm-optimal update meets every bound it is the answer (one
+    Riccati pass, :class:`~ilc_mj.control.laws.variants.ConstrainedQP`); otherwise OSQP's time
+    and memory grow like N·n_x²: ~1 s per update for the rigid arm (N = 4000), minutes for
+    the flexible arm's 20000 samples — run it there with a shorter horizon."""
 
     rate: float | None = field(default=None, metadata=bounds(lo=0.0, lo_open=True))
 
@@ -678,9 +679,11 @@ class NormOptimalPolicy(ModelBasedPolicy):
 
 class ConstrainedPolicy(NormOptimalPolicy):
     """Constrained norm-optimal ILC (:class:`~ilc_mj.control.laws.variants.ConstrainedQP`,
-    the state-space QP), bounded by the deliverable range; the QP (and OSQP's
-    factorisation) is set up once for the LTI model, per update for the LTV one.
-    ``solver_info`` keeps OSQP's iterations, status and solve time per update. The
+    the state-space QP), bounded by the deliverable range; the QP (its Riccati gains, and
+    OSQP's factorisation where a bound is reached) is set up once for the LTI model, per
+    update for the LTV one. ``solver_info`` keeps OSQP's iterations, status and solve time
+    per update (``iter`` 0, status ``free optimum feasible`` where the unconstrained
+    optimum met the bounds: then the update is the norm-optimal law's, bitwise). The
     theory's factor is the unconstrained law's."""
 
     def __init__(self, gains: ConstrainedGains, horizon: int, action_spec, plant: PlantModel | None = None):
