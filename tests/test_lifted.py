@@ -165,6 +165,57 @@ def test_forward_and_adjoint_match_the_dense_g_on_the_rigid_arm(rigid):
     assert np.vdot(forward(lti, u), e) == pytest.approx(np.vdot(u, adjoint(lti, e)), rel=1e-12)
 
 
+def _forward_per_step(s: LinearSystem, u: np.ndarray) -> np.ndarray:
+    """G u of an LTI system written one sample at a time (the arithmetic forward keeps)."""
+    y, x = np.empty((u.shape[0], s.shape[2])), np.zeros(s.shape[0])
+    for k in range(u.shape[0]):
+        y[k] = s.c @ x + s.d @ u[k]
+        x = s.a @ x + s.b @ u[k]
+    return y
+
+
+def _adjoint_per_step(s: LinearSystem, e: np.ndarray) -> np.ndarray:
+    """Gᵀe of an LTI system written one sample at a time (the arithmetic adjoint keeps)."""
+    out, lam = np.empty((e.shape[0], s.shape[1])), np.zeros(s.shape[0])
+    for k in range(e.shape[0] - 1, -1, -1):
+        out[k] = s.d.T @ e[k] + s.b.T @ lam
+        lam = s.c.T @ e[k] + s.a.T @ lam
+    return out
+
+
+@pytest.mark.parametrize(
+    ("n_x", "m", "p"), [(1, 1, 1), (2, 1, 1), (22, 1, 1), (7, 1, 3), (7, 3, 1), (5, 2, 2)]
+)
+def test_lti_forward_and_adjoint_are_the_per_step_arithmetic_bitwise(n_x, m, p):
+    # one input (or output): B u_k and D u_k (Cᵀe_k, Dᵀe_k) are taken for every sample at once;
+    # each is a single product, so the result is the per-step one to the bit, zeros' signs too
+    rng = np.random.default_rng(n_x + 10 * m + 100 * p)
+    s = LinearSystem(
+        rng.standard_normal((n_x, n_x)) / np.sqrt(n_x),
+        rng.standard_normal((n_x, m)),
+        rng.standard_normal((p, n_x)),
+        rng.standard_normal((p, m)),
+    )
+    u, e = rng.standard_normal((400, m)), rng.standard_normal((400, p))
+    u[::7], e[::5] = 0.0, -0.0
+    y, gte = forward(s, u), adjoint(s, e)
+    assert y.shape == (400, p) and gte.shape == (400, m)
+    np.testing.assert_array_equal(y, _forward_per_step(s, u))
+    np.testing.assert_array_equal(np.signbit(y), np.signbit(_forward_per_step(s, u)))
+    np.testing.assert_array_equal(gte, _adjoint_per_step(s, e))
+    np.testing.assert_array_equal(np.signbit(gte), np.signbit(_adjoint_per_step(s, e)))
+    # and it is G u, Gᵀe
+    g = lifted(s, 400)
+    np.testing.assert_allclose(y.ravel(), g @ u.ravel(), rtol=0, atol=1e-12 * np.max(np.abs(y)))
+    np.testing.assert_allclose(gte.ravel(), g.T @ e.ravel(), rtol=0, atol=1e-12 * np.max(np.abs(gte)))
+    # from a non-zero initial state: the free response added
+    x0 = rng.standard_normal(n_x)
+    free = forward(s, np.zeros_like(u), x0=x0)
+    np.testing.assert_allclose(
+        forward(s, u, x0=x0), y + free, rtol=0, atol=1e-12 * np.max(np.abs(y) + np.abs(free))
+    )
+
+
 def test_norm_optimal_riccati_equals_lifted_on_a_random_ltv():
     s = random_ltv()
     rng = np.random.default_rng(3)

@@ -195,6 +195,26 @@ def test_frequency_response_of_two_states_and_one_input():
     np.testing.assert_allclose(out[:, 0, 0], [8 / 3, -8 / 3], rtol=1e-14)
 
 
+def test_frequency_response_is_the_per_frequency_solve_bitwise():
+    # a MIMO system (5 states, 3 inputs, 2 outputs, D ≠ 0): the stacked solve is LAPACK's per
+    # frequency, as C (zI − A)⁻¹B + D written one frequency at a time
+    rng = np.random.default_rng(3)
+    system = LinearSystem(
+        0.3 * rng.standard_normal((5, 5)),
+        rng.standard_normal((5, 3)),
+        rng.standard_normal((2, 5)),
+        rng.standard_normal((2, 3)),
+    )
+    freqs, dt = np.linspace(0.01, 50.0, 301), 0.01
+    one_by_one = [
+        system.c @ np.linalg.solve(z * np.eye(5) - system.a, system.b) + system.d
+        for z in np.exp(1j * 2.0 * np.pi * freqs * dt)
+    ]
+    out = v.frequency_response(system, freqs, dt)
+    assert out.shape == (301, 2, 3)
+    np.testing.assert_array_equal(out, np.array(one_by_one))
+
+
 def test_qpd_frequency_factor_at_a_quarter_of_the_sample_rate():
     # G = z⁻¹, lead 0, f = 1/(4Δ): z = j, z⁻¹ = −j, (z − z⁻¹)/(2Δ) = j/Δ, so
     # L G = (kp + j kd/Δ)(−j) = kd/Δ − j kp and |1 − L G|² = (1 − kd/Δ)² + kp².

@@ -178,6 +178,12 @@ def forward(model: Model, u: np.ndarray, x0: np.ndarray | None = None) -> np.nda
     x = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float)
     if not model.time_varying:
         a, b, c, d = model.a, model.b, model.c, model.d
+        if b.shape[1] == 1:  # one input: B u_k, D u_k are single products, all at once (bitwise)
+            bu, du = u @ b.T, u @ d.T
+            for k in range(n_samples):
+                y[k] = c @ x + du[k]
+                x = a @ x + bu[k]
+            return y
         for k in range(n_samples):
             y[k] = c @ x + d @ u[k]
             x = a @ x + b @ u[k]
@@ -209,6 +215,12 @@ def adjoint(model: Model, e: np.ndarray) -> np.ndarray:
     lam = np.zeros(n)
     if not model.time_varying:
         at, bt, ct, dt = model.a.T, model.b.T, model.c.T, model.d.T
+        if ct.shape[1] == 1:  # one output: Cᵀe_k, Dᵀe_k are single products, all at once (bitwise)
+            ce, de = e @ model.c, e @ model.d
+            for k in range(n_samples - 1, -1, -1):
+                out[k] = de[k] + bt @ lam
+                lam = ce[k] + at @ lam
+            return out
         for k in range(n_samples - 1, -1, -1):
             out[k] = dt @ e[k] + bt @ lam
             lam = ct @ e[k] + at @ lam
