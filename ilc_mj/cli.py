@@ -43,7 +43,9 @@ from ilc_mj.bench.layout import (
     finished_runs,
     new_run_id,
     read_summary,
+    select_runs,
     write_recording,
+    write_run_recordings,
 )
 from ilc_mj.bench.plan import Job, plan, quick_plan
 from ilc_mj.bench.rrlog import LiveRun, input_units, with_unit
@@ -467,6 +469,8 @@ def _cmd_bench(args) -> int:
         if args.stop_diverging:  # for the jobs still to run
             jobs = [dataclasses.replace(j, stop_diverging=True) for j in jobs]
         options = summary.get("options", {})
+        if args.run_figures:  # for the jobs still to run, and kept for a later --resume
+            options = {**options, "run_figures": True}
         kind = summary.get("kind", "bench")  # a compare resumed stays a compare
         check_directory(directory, "--resume")
     else:
@@ -507,6 +511,7 @@ def _cmd_bench(args) -> int:
             "set": list(args.set or []),
             "stop_diverging": bool(args.stop_diverging),
             "robustness": bool(robustness),
+            "run_figures": bool(args.run_figures),
         }
     if not jobs:
         raise IlcError("no jobs: no task in the catalogue configures a controller")
@@ -519,7 +524,9 @@ def _cmd_bench(args) -> int:
         workers=args.jobs,
         kind=kind,
         options=options,
-        figures=kind != "compare",  # compare draws one comparison figure, in its report
+        # per-run figures on demand (the report draws one figure per task); a resumed
+        # bench keeps its choice; compare draws one comparison figure, in its report
+        figures=kind != "compare" and bool(options.get("run_figures")),
         resume=bool(args.resume),
         path=args.path,
         on_start=reporter.start,
@@ -809,11 +816,25 @@ def _cmd_report(args) -> int:
     directory = Path(args.results)
     summary = read_summary(directory)
     check_directory(directory, "RESULTS_DIR")
+    # --run: one selector of runs (layout.select_runs) for the per-run outputs
+    chosen = select_runs(summary, args.run) if args.run else None
+    if chosen is not None and not (args.run_figures or args.run_recordings):
+        raise IlcError(
+            "--run: give --run-figures and/or --run-recordings (what to write for the runs it names)"
+        )
+    if args.run_recordings:
+        if chosen is None:
+            raise IlcError("--run-recordings: give --run TASK/CONTROLLER (repeatable) to name the runs")
+        for rrd in write_run_recordings(directory, args.run, summary):
+            print(rrd if args.quiet else f"recording {rrd}")
+        if not (args.run_figures or args.recording):  # the recordings alone: the report stays as it is
+            return EXIT_OK
     rrd = None
     # a sweep's runs (often hundreds) get no recording unless asked for
     if args.recording or (summary.get("kind") != "sweep" and not (directory / RECORDING).is_file()):
         rrd = write_recording(directory, summary)
-    path = report.build(directory, run_figures=True)
+    drawn = [e["stem"] for e in chosen] if chosen is not None else bool(args.run_figures)
+    path = report.build(directory, run_figures=drawn)
     print(path if args.quiet else f"report {path}" + (f"\nrecording {rrd}" if rrd else ""))
     damaged: list[DamagedRun] = []
     finished_runs(directory, summary, damaged)
@@ -967,6 +988,12 @@ def build_parser() -> argparse.ArgumentParser:
     p_bench.add_argument(
         "--quiet", "-q", action="store_true", help="no progress; print only the results directory"
     )
+    p_bench.add_argument(
+        "--run-figures",
+        action="store_true",
+        help="also draw every run's own figures (tracking, error, input at trials 1, 2, last; "
+        "signals): ~4 PNGs a run; by default the report draws one figure per task",
+    )
     _add_path(p_bench)
     _add_stop_diverging(p_bench)
     _add_condition(p_bench)
@@ -1092,7 +1119,27 @@ def build_parser() -> argparse.ArgumentParser:
 
     p_rep = sub.add_parser("report", help="rebuild report.md and figures from saved results")
     p_rep.add_argument("results", metavar="RESULTS_DIR", help="a bench or compare directory")
-    p_rep.add_argument("--recording", action="store_true", help="also rebuild recording.rrd")
+    p_rep.add_argument(
+        "--recording", action="store_true", help="also rebuild recording.rrd (the overview: a tab per task)"
+    )
+    p_rep.add_argument(
+        "--run-figures",
+        action="store_true",
+        help="also draw the per-run figures that are missing (of every run, or of those --run names)",
+    )
+    p_rep.add_argument(
+        "--run-recordings",
+        action="store_true",
+        help="write the own rerun recording of each run --run names (trials 1, 2 and the last, "
+        "signals, metrics per iteration) to RESULTS_DIR/recordings/<stem>.rrd; the report stays as it is",
+    )
+    p_rep.add_argument(
+        "--run",
+        action="append",
+        metavar="TASK/CONTROLLER",
+        help="a run of the directory (srv02_rigid/sine/pd; under a condition set "
+        "srv02_rigid/sine/pd@noise), repeatable",
+    )
     p_rep.add_argument("--quiet", "-q", action="store_true", help="print only the path")
     p_rep.set_defaults(func=_cmd_report)
 

@@ -1,5 +1,9 @@
 """Rerun logging: a recording and its blueprint read back with rerun's own reader, the
-scene recorder, and what a user sees on opening a recording (the blueprint's structure)."""
+scene recorder, and what a user sees on opening a recording (the blueprint's structure):
+the overview of a bench (a tab per task, its controllers side by side) and a run's own
+recording (trials 1, 2 and the last)."""
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -274,7 +278,7 @@ def test_recording_blueprint_is_rebuilt_from_the_file_with_a_tab_active(logged):
     assert views[0].shown == (1, 2, 3) and views[0].eye is not None
     assert views[1].outputs == ("m", "deg") and views[1].inputs == ("N",)
     rrlog.recording_blueprint(path, active="qdrone/xyz · ilc")
-    with pytest.raises(KeyError, match="no run 'nope'"):
+    with pytest.raises(KeyError, match="no tab 'nope'"):
         rrlog.recording_blueprint(path, active="nope")
 
 
@@ -407,3 +411,210 @@ def test_tabs_group_a_task_s_controllers_and_name_what_the_strip_does_not_say():
     )
     first = _tab_tree(rrlog.blueprint_of(views).root_container)
     assert first[1] == 0 and first[2][0][1] == 0
+
+
+# --- the overview: a tab per task --------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def overview(logged, tmp_path_factory):
+    """An overview of two tasks: the rigid arm's sine with adaptive (the ``logged`` run), pd
+    (its own tolerance) and a copy of pd that ended diverging (``p``), and the drone run."""
+    _, run, env, drone = logged
+    spec = ilc_mj.load_task(TASK, horizon_steps=rrlog.MIN_SAMPLES)
+    penv = rrlog.SceneRecorder(ilc_mj.make(spec), trials=rrlog.scene_trials(3))
+    pd = run_controller(spec, "pd", 3, env=penv)
+    p = dataclasses.replace(pd, controller="p", status="diverging")
+    runs = [(pd, penv.scene()), (run, env.scene()), (p, penv.scene()), (drone, None)]
+    path = tmp_path_factory.mktemp("overview") / "recording.rrd"
+    names = ["srv02_rigid/sine/pd", "srv02_rigid/sine/adaptive", "srv02_rigid/sine/p", "qdrone/xyz/ilc"]
+    rrlog.write_overview(path, runs, "test", directory="results/x", names=names)
+    return path, [r for r, _ in runs]
+
+
+def _task_views(path, task):
+    views, _, _ = _blueprint(path)
+    prefix = rrlog.task_prefix(task)
+    return [v for v in views.values() if v.get("origin", "").startswith(prefix + "/")]
+
+
+def test_overview_has_one_tab_per_task_grouped_by_plant(overview):
+    path, runs = overview
+    _, containers, panel = _blueprint(path)
+    assert panel["TimePanelBlueprint:timeline"] == "sim_time"
+    tabs = [c for c in containers.values() if c.get("ContainerBlueprint:container_kind") == 1]
+    assert len(tabs) == 1, "two plants, one task each: one strip of tabs"
+    grids = {c.get("ContainerBlueprint:display_name") for c in containers.values() if c is not tabs[0]}
+    assert grids == {"srv02_rigid/sine", "qdrone/xyz"}, "one container per task: its grid"
+    assert [v.task for v in rrlog.recording_views(path)] == ["srv02_rigid/sine", "qdrone/xyz"]
+    assert rrlog.recording_views(path)[0].controllers == ("pd", "adaptive", "p")
+    rrlog.recording_blueprint(path, active="qdrone/xyz")
+    with pytest.raises(KeyError, match="no tab 'qdrone/xyz · ilc'"):
+        rrlog.recording_blueprint(path, active="qdrone/xyz · ilc")
+    tree = _tab_tree(
+        rrlog.overview_blueprint(rrlog.recording_views(path), active="qdrone/xyz").root_container
+    )
+    assert tree == (None, 1, [("srv02_rigid/sine", None, []), ("qdrone/xyz", None, [])])
+
+
+def test_every_run_has_its_convergence_line_in_its_task_s_view_on_open(overview):
+    """Each run's max |e| per iteration (the largest over the unit's channels) is a line of
+    static data in its task's convergence view, in its controller's colour, on a log
+    scale: the plot's y is one affine function of log10 max |e| for every run."""
+    path, runs = overview
+    entities = rrlog.recording_contents(path)["entities"]
+    static = {c.entity_path for c in _chunks(path) if c.is_static}
+    for task, task_runs, unit in (("srv02_rigid/sine", runs[:3], "deg"), ("qdrone/xyz", runs[3:], "m")):
+        conv = [v for v in _task_views(path, task) if v["origin"].endswith(f"/convergence/{unit}")]
+        assert len(conv) == 1 and conv[0]["class"] == "2D", task
+        shown = _resolve(conv[0], entities)
+        assert shown and set(shown) <= static, "convergence data must not depend on a timeline"
+        plot = _chunks(path, shown[0])
+        assert len(plot) == 1, "lines, dots and labels: one static chunk"
+        batch = plot[0].to_record_batch()
+        strips = batch.column("LineStrips2D:strips").to_pylist()[-1]
+        colours = batch.column("LineStrips2D:colors").to_pylist()[-1]
+        labels = batch.column("Points2D:labels").to_pylist()[-1]
+        logs, ys = [], []
+        for rank, r in enumerate(task_runs):
+            colour = rrlog._rgba(rrlog.controller_colour(rank))
+            packed = int.from_bytes(bytes(colour), "big")
+            lines = [
+                s for s, c in zip(strips, colours, strict=True) if len(s) == r.iterations and c == packed
+            ]
+            assert len(lines) == 1, (task, r.controller)
+            chans = [c for c, u in enumerate(r.display_units()) if u == unit]
+            values = np.max(r.max_error[:, chans] * r.display_scale()[chans], axis=1)
+            logs += list(np.log10(values))
+            ys += [p[1] for p in lines[0]]
+            assert r.controller in labels
+        slope, offset = np.polyfit(logs, ys, 1)
+        assert slope < 0, "larger errors higher up (2D y runs down)"
+        np.testing.assert_allclose(np.array(ys), slope * np.array(logs) + offset, atol=1e-3)
+        assert any(t.startswith("tol. ") for t in labels)
+
+
+def test_overview_series_names_are_unique_per_view_and_name_the_controllers(overview):
+    path, runs = overview
+    entities = rrlog.recording_contents(path)["entities"]
+    names = _static_names(path)
+    plots = [v for task in ("srv02_rigid/sine", "qdrone/xyz") for v in _task_views(path, task)]
+    plots = [v for v in plots if v["class"] == "TimeSeries"]
+    assert len(plots) == 3 + 5  # tracking, error, input per unit: (deg, V) and (m, deg, N)
+    for v in plots:
+        shown = [n for e in _resolve(v, entities) for n in names.get(e, [])]
+        assert shown and len(shown) == len(set(shown)), (v["name"], shown)
+    by_name = {
+        (v["origin"].split("/")[1], v["name"]): [n for e in _resolve(v, entities) for n in names[e]]
+        for v in plots
+    }
+    assert by_name[("srv02_rigid", "tracking y_d, y, last trial [deg]")] == [
+        "pd",
+        "adaptive",
+        "p",
+        "reference",
+    ]
+    error = by_name[("srv02_rigid", "error e = y_d − y, last trial [deg]")]
+    assert error[:3] == ["pd", "adaptive", "p"]
+    assert error[3:] == [
+        "+tolerance 0.6 deg",
+        "−tolerance 0.6 deg",
+        "+tolerance 0.35 deg",
+        "−tolerance 0.35 deg",
+    ]
+    assert {"x reference", "x ilc", "z ilc"} <= set(by_name[("qdrone", "tracking y_d, y, last trial [m]")])
+    for kind in ("tracking", "error", "input"):
+        for e in [e for e in entities if f"/{kind}/" in e]:
+            assert len(_chunks(path, e)) == 1, f"{e}: values and style in one chunk"
+
+
+def test_overview_plots_each_controller_s_last_trial_and_hides_a_diverging_one(overview):
+    path, runs = overview
+    pd, adaptive, p, _ = runs
+    chunk = _chunks(path, "/srv02_rigid/sine/error/deg")[0]
+    values = np.array(chunk.to_record_batch().column("Scalars:scalars").to_pylist())
+    stride = rrlog.series_stride(pd.t.shape[0], pd.dt)
+    np.testing.assert_allclose(values[:, 0], np.degrees(pd.e[-1, ::stride, 0]))
+    np.testing.assert_allclose(values[:, 1], np.degrees(adaptive.e[-1, ::stride, 0]))
+    visible = _style(path, "/srv02_rigid/sine/error/deg", "SeriesLines:visible_series")
+    assert visible == [True, True, False, True, True, True, True], "p (diverging) hidden"
+    colours = _style(path, "/srv02_rigid/sine/tracking/deg", "SeriesLines:colors")
+    assert len(set(colours)) == 4, "reference and each controller its own colour"
+    reference = np.array(
+        _chunks(path, "/srv02_rigid/sine/tracking/deg")[0]
+        .to_record_batch()
+        .column("Scalars:scalars")
+        .to_pylist()
+    )[:, -1]
+    assert np.isnan(reference).any() and np.isfinite(reference[[0, -1]]).all(), "dashed: gaps, ends drawn"
+
+
+def test_overview_time_axes_span_each_task_s_horizon(overview):
+    path, runs = overview
+    entities = rrlog.recording_contents(path)["entities"]
+    horizons = set()
+    for task, r in (("srv02_rigid/sine", runs[0]), ("qdrone/xyz", runs[3])):
+        horizon_ns = round(r.t.shape[0] * r.dt * 1e9)
+        step_ns = round(rrlog.series_stride(r.t.shape[0], r.dt) * r.dt * 1e9)
+        horizons.add(horizon_ns)
+        plots = [v for v in _task_views(path, task) if v["class"] == "TimeSeries"]
+        for v in plots:
+            assert "time_range" not in v, f"{v['name']}: an x range of its own"
+            times = [
+                t
+                for e in _resolve(v, entities)
+                for c in _chunks(path, e)
+                if not c.is_static
+                for t in c.to_record_batch().column("sim_time").cast("int64").to_pylist()
+            ]
+            assert min(times) == 0 and horizon_ns - step_ns <= max(times) < horizon_ns, v["name"]
+    assert len(horizons) == 2
+
+
+def test_overview_scene_shows_each_controller_s_last_trial_in_its_colour(overview):
+    path, runs = overview
+    colours = [int(v) for v in _scene_colours(path, "/srv02_rigid/sine/scene/trials")]
+    n = len(colours) // 3  # pd, adaptive, p side by side
+    rgb = [{c >> 8 for c in colours[i * n : (i + 1) * n]} for i in range(3)]
+    assert rgb == [{int.from_bytes(bytes(rrlog.controller_colour(i)), "big")} for i in range(3)]
+    alpha = [{c & 0xFF for c in colours[i * n : (i + 1) * n]} for i in range(3)]
+    best = 1 if rrlog._score(runs[1]) < rrlog._score(runs[0]) else 0
+    assert alpha[best] == {255} and all(
+        alpha[i] == {round(255 * rrlog.OVERVIEW_ALPHA)} for i in (0, 1, 2) if i != best
+    )
+    views = rrlog.recording_views(path)
+    assert views[0].scene == ("pd", "adaptive", "p") and views[0].eye is not None
+    assert views[1].scene == () and not [v for v in _task_views(path, "qdrone/xyz") if v["class"] == "3D"]
+
+
+def test_overview_summary_tables_the_controllers_and_names_the_run_command(overview):
+    path, runs = overview
+    chunk = _chunks(path, "/srv02_rigid/sine/info")[0]
+    text = chunk.to_record_batch().column("TextDocument:text").to_pylist()[-1][0]
+    for r in runs[:3]:
+        assert f"| {r.controller} | {r.status} |" in text
+    pd = runs[0]
+    assert f"{np.degrees(pd.max_error[0, 0]):.4g} deg" in text
+    assert "ilc-mj report results/x --run-recordings --run srv02_rigid/sine/pd" in text
+    assert "p (diverging)" in text
+
+
+def test_report_run_recordings_writes_a_run_s_own_recording(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    args = ["compare", TASK, "--controllers", "pd,adaptive", "-k", "2", "--set", "horizon_steps=200"]
+    assert main([*args, "--out", str(out), "--jobs", "1"]) == 0, capsys.readouterr().err
+    assert [type(v) for v in rrlog.recording_views(out / "recording.rrd")] == [rrlog.TaskView]
+    capsys.readouterr()
+    assert main(["report", str(out), "--run-recordings", "--run", f"{TASK}/pd"]) == 0
+    rrd = out / "recordings" / "srv02_rigid_sine__pd.rrd"
+    assert capsys.readouterr().out.strip() == f"recording {rrd}"
+    views = rrlog.recording_views(rrd)
+    assert [v.title for v in views] == ["srv02_rigid/sine · pd"] and views[0].shown == (1, 2)
+    assert _static_names(rrd)["/srv02_rigid/sine/pd/tracking/deg/trials"] == [
+        "reference",
+        "trial 1",
+        "trial 2",
+    ]
+    assert main(["report", str(out), "--run-recordings", "--run", f"{TASK}/nope"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and f"{TASK}/pd" in err and f"{TASK}/adaptive" in err, err

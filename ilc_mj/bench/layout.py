@@ -4,8 +4,9 @@
       summary.json            status of every job, rewritten (atomically) after each one
       runs/<stem>.json|.npz   each run's summary and arrays (ilc_mj.run.results.Run.save)
       runs/<stem>.scene.npz   body poses of trials 1, 2 and last, for the 3D scene
-      figures/*.png           per-run and per-table figures (ilc_mj.bench.figures)
-      recording.rrd           one rerun recording of every finished run (ilc_mj.bench.rrlog)
+      figures/*.png           per-task figures; per-run ones on demand (ilc_mj.bench.figures)
+      recording.rrd           the rerun overview: a tab per task, its runs' last trials (ilc_mj.bench.rrlog)
+      recordings/<stem>.rrd   a run's own recording, on demand (ilc-mj report DIR --run TASK/CONTROLLER)
       report.md               thesis tables with our numbers beside them (ilc_mj.bench.report)
       .lock                   while a bench writes it: its pid (DirectoryLock)
 
@@ -18,15 +19,17 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import datetime as _dt
+import difflib
 import json
 import os
 import socket
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from ilc_mj.bench import rrlog
-from ilc_mj.errors import IlcError
+from ilc_mj.errors import ConfigError, IlcError
 from ilc_mj.run.results import DamagedRun, Run, write_json
 from ilc_mj.run.results import versions as versions  # the summary's, as each run's
 
@@ -35,6 +38,7 @@ SUMMARY = "summary.json"
 RUNS = "runs"
 FIGURES = "figures"
 RECORDING = "recording.rrd"
+RECORDINGS = "recordings"  # a run's own recording, written on demand (write_run_recordings)
 REPORT = "report.md"
 #: the lock file of the bench writing a results directory (:class:`DirectoryLock`)
 LOCK = ".lock"
@@ -239,6 +243,28 @@ def finished_runs(
     return out
 
 
+def run_name(entry: dict[str, Any]) -> str:
+    """Returns the name a user gives a run of a results directory (``report --run``):
+    ``<task>/<controller>``, under a condition set ``<task>/<controller>@<condition>``."""
+    cond = entry.get("condition")
+    return f"{entry['task']}/{entry['controller']}" + (f"@{cond}" if cond else "")
+
+
+def select_runs(summary: dict[str, Any], names: Sequence[str], option: str = "--run") -> list[dict[str, Any]]:
+    """Returns the job entries ``names`` name (:func:`run_name`, or a run's file stem), in
+    the summary's order; a name that is no run's is a ConfigError listing the runs."""
+    entries = summary["jobs"]
+    by_name = {run_name(e): e for e in entries} | {e["stem"]: e for e in entries}
+    unknown = [n for n in names if n not in by_name]
+    if unknown:
+        close = difflib.get_close_matches(unknown[0], [run_name(e) for e in entries], n=3)
+        listing = ", ".join(run_name(e) for e in entries)
+        hint = f"closest: {', '.join(close)}; " if close else ""
+        raise ConfigError(option, unknown[0], f"no such run ({hint}runs: {listing or 'none'})")
+    chosen = {by_name[n]["stem"] for n in names}
+    return [e for e in entries if e["stem"] in chosen]
+
+
 def labelled(entry: dict[str, Any], run: Run) -> Run:
     """Returns the run as a recording shows it: under a condition set (the job's
     ``condition``) its task reads ``<task> [<condition>]``, so that the runs of one task
@@ -250,11 +276,41 @@ def labelled(entry: dict[str, Any], run: Run) -> Run:
 def write_recording(
     directory: Path, summary: dict[str, Any] | None = None, path: Path | None = None, **sink
 ) -> Path | None:
-    """Logs every finished run of a results directory into one recording:
+    """Logs every finished run of a results directory into one overview recording (a tab
+    per task, its controllers' last trials side by side: ``rrlog.write_overview``):
     ``directory/recording.rrd`` by default, or ``spawn=True`` / ``connect=ADDR``."""
     summary = summary or read_summary(directory)
-    runs = [(labelled(entry, run), scene) for entry, run, scene in finished_runs(directory, summary)]
+    finished = finished_runs(directory, summary)
+    runs = [(labelled(entry, run), scene) for entry, run, scene in finished]
     if not runs:
         return None
     target = None if sink else (path or Path(directory) / RECORDING)
-    return rrlog.write_recording(target, runs, summary.get("run_id", Path(directory).name), **sink)
+    rid = summary.get("run_id", Path(directory).name)
+    names = [run_name(entry) for entry, _, _ in finished]
+    return rrlog.write_overview(target, runs, rid, directory=directory, names=names, **sink)
+
+
+def write_run_recordings(
+    directory: Path, names: Sequence[str], summary: dict[str, Any] | None = None
+) -> list[Path]:
+    """Writes the own recording of each run named in ``names`` (:func:`select_runs`:
+    ``TASK/CONTROLLER``, ``TASK/CONTROLLER@CONDITION``, or a file stem) to
+    ``directory/recordings/<stem>.rrd``: trials 1, 2 and the last, signals, metrics per
+    iteration, earlier trials as ghosts (``rrlog.write_recording``). A name that is no
+    run's, or a run not finished: ConfigError, before anything is written."""
+    summary = summary or read_summary(directory)
+    chosen = select_runs(summary, names)
+    # only the chosen runs are read (a bench's are hundreds)
+    found = {e["stem"]: (e, r, s) for e, r, s in finished_runs(directory, {**summary, "jobs": chosen})}
+    for entry in chosen:
+        if entry["stem"] not in found:
+            raise ConfigError(
+                "--run", run_name(entry), f"not finished ({entry.get('status')}): no arrays to record"
+            )
+    out = []
+    for entry in chosen:
+        _, run, scene = found[entry["stem"]]
+        run = labelled(entry, run)
+        target = Path(directory) / RECORDINGS / f"{entry['stem']}.rrd"
+        out.append(rrlog.write_recording(target, [(run, scene)], run_name(entry)))
+    return out

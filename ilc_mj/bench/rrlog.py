@@ -592,7 +592,7 @@ def camera(scene: Scene, direction: Sequence[float] = (1.0, -1.3, 0.8)) -> tuple
 
 # The run views logged into each stream, for the blueprint a Recording sends when it closes
 # (RunLogger is given a bare stream by its callers).
-_VIEWS: weakref.WeakKeyDictionary[rr.RecordingStream, dict[str, RunView]] = weakref.WeakKeyDictionary()
+_VIEWS: weakref.WeakKeyDictionary[rr.RecordingStream, dict[str, Any]] = weakref.WeakKeyDictionary()
 
 
 class Recording:
@@ -657,11 +657,14 @@ class Recording:
         final = None
         try:
             views = list(_VIEWS.pop(self.stream, {}).values())
-            final = blueprint_of(views) if views and not getattr(self, "_final", False) else self._blueprint
+            overview = bool(views) and isinstance(views[0], TaskView)
+            build = overview_blueprint if overview else blueprint_of
+            final = build(views) if views and not getattr(self, "_final", False) else self._blueprint
             if views and keep:
-                # One property holds every run's view: recording_blueprint() reads it back.
+                # One property holds every tab's view: recording_blueprint() reads it back.
+                prop = TASK_PROPERTY if overview else VIEW_PROPERTY
                 text = json.dumps([json.loads(v.to_json()) for v in views])
-                self.stream.send_property(VIEW_PROPERTY, rr.AnyValues(**{VIEW_PROPERTY: text}))
+                self.stream.send_property(prop, rr.AnyValues(**{prop: text}))
             if final is not None and keep and self._tmp is None:
                 self.send_blueprint(final)
             self.stream.flush()
@@ -1425,15 +1428,20 @@ def run_container(view: RunView, name: str | None = None) -> rrb.Container:
     )
 
 
-def find_view(views: Sequence[RunView], active: str | None) -> RunView | None:
-    """The run named ``active`` (its title ``task · controller``, entity path or
-    ``task/controller``); None for None; KeyError naming the runs if none matches."""
+def find_view(views: Sequence[Any], active: str | None) -> Any:
+    """The tab named ``active``: a run's (:class:`RunView`: its title ``task · controller``,
+    entity path or ``task/controller``) or a task's (:class:`TaskView`: the task, ``task
+    [condition]``, or its entity path); None for None; KeyError naming the tabs if none
+    matches."""
     if active is None:
         return None
     for v in views:
-        if active in (v.title, v.prefix, f"{v.task}/{v.controller}"):
+        names = {v.title, v.prefix}
+        if isinstance(v, RunView):
+            names.add(f"{v.task}/{v.controller}")
+        if active in names:
             return v
-    raise KeyError(f"no run {active!r} in the recording (runs: {', '.join(v.title for v in views)})")
+    raise KeyError(f"no tab {active!r} in the recording (tabs: {', '.join(v.title for v in views)})")
 
 
 def blueprint_of(views: Sequence[RunView], active: str | None = None) -> rrb.Blueprint:
@@ -1483,26 +1491,31 @@ def blueprint(runs: Iterable[Run], scene: bool = True) -> rrb.Blueprint:
     return blueprint_of([replace(run_view(r, order=i), scene=scene) for i, r in enumerate(runs)])
 
 
-def recording_views(path: str | Path) -> list[RunView]:
-    """Reads the :class:`RunView` of every run of an ``.rrd`` (its recording properties)."""
-    views = []
+def recording_views(path: str | Path) -> list[Any]:
+    """Reads the tabs of an ``.rrd`` (its recording properties): a :class:`TaskView` per
+    task of an overview, or a :class:`RunView` per run of a run's recording."""
+    views: list[Any] = []
+    kinds = {f"/__properties/{VIEW_PROPERTY}": (VIEW_PROPERTY, RunView)}
+    kinds[f"/__properties/{TASK_PROPERTY}"] = (TASK_PROPERTY, TaskView)
     for chunk in rr.chunk.RrdReader(str(path)).store().stream().to_chunks():
-        if chunk.entity_path != f"/__properties/{VIEW_PROPERTY}":
+        if chunk.entity_path not in kinds:
             continue
+        prop, cls = kinds[chunk.entity_path]
         batch = chunk.to_record_batch()
-        if VIEW_PROPERTY in batch.schema.names:
-            for cell in batch.column(VIEW_PROPERTY).to_pylist():
-                views += [RunView.from_json(json.dumps(v)) for v in json.loads(cell[0])] if cell else []
+        if prop in batch.schema.names:
+            for cell in batch.column(prop).to_pylist():
+                views += [cls.from_json(json.dumps(v)) for v in json.loads(cell[0])] if cell else []
     return sorted(views, key=lambda v: v.order)
 
 
 def recording_blueprint(path: str | Path, active: str | None = None) -> rrb.Blueprint:
     """Rebuilds the blueprint of a recording written by this module, ``active`` selected
-    (a run's title or entity path; KeyError naming the runs if it has none such)."""
+    (a tab's name or entity path, :func:`find_view`; KeyError naming the tabs if it has
+    none such)."""
     views = recording_views(path)
     if not views:
-        raise KeyError(f"{path}: no run views in the recording (written by an older ilc_mj?)")
-    return blueprint_of(views, active)
+        raise KeyError(f"{path}: no tabs in the recording (written by an older ilc_mj?)")
+    return (overview_blueprint if isinstance(views[0], TaskView) else blueprint_of)(views, active)
 
 
 def send_blueprint(url: str, path: str | Path, bp: rrb.Blueprint) -> None:
@@ -1621,6 +1634,657 @@ def write_recording(
     with Recording(recording_id, path=path, blueprint=initial, final=not sink, **sink) as rec:
         for run, scene in runs:
             RunLogger(rec.stream, run, None if scene is None else scene.geometry).log_run(run, scene)
+    return None if path is None else Path(path)
+
+
+# --- the overview: one tab per task, its controllers side by side ------------------------------
+
+#: Colours of a task's controllers (in the task's order), the same in every view of its tab
+#: (plots, convergence, 3D scene): a qualitative palette without greys (the reference is
+#: black, the tolerance grey).
+CONTROLLER_COLOURS = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (188, 189, 34),
+    (23, 190, 207),
+    (0, 0, 128),
+    (255, 187, 120),
+    (152, 223, 138),
+)
+OVERVIEW_REFERENCE_COLOUR = (0, 0, 0)
+OVERVIEW_ALPHA = 0.45  # the bodies of every controller but the best one, in the 3D scene
+TASK_PROPERTY = "ilc_mj_tasks"
+#: Lines of the reference y_d, drawn dashed: a sample in ``DASH[0]`` of every ``DASH[1]``
+#: is left out (NaN: the viewer breaks a line there).
+DASH = (3, 8)
+
+
+def controller_colour(rank: int) -> tuple[int, int, int]:
+    """Colour of a task's ``rank``-th (0-based) controller."""
+    return CONTROLLER_COLOURS[rank % len(CONTROLLER_COLOURS)]
+
+
+def _lighter(rgb: Sequence[int], j: int) -> tuple[int, ...]:
+    """The ``j``-th channel of a multi-channel plot in its controller's colour, mixed with
+    white (0 %, 35 %, 60 %, 75 %): the hue says the controller, the shade the channel."""
+    w = (0.0, 0.35, 0.6, 0.75)[min(j, 3)]
+    return tuple(int(round(c + (255 - c) * w)) for c in rgb)
+
+
+def task_prefix(task: str) -> str:
+    """Returns the entity path of a task's tab in the overview: ``/srv02_rigid/sine``
+    (``/srv02_rigid/sine [noise]`` under a condition set)."""
+    return "/" + "/".join(rr.escape_entity_path_part(p) for p in task.split("/"))
+
+
+@dataclass(frozen=True)
+class TaskView:
+    """What one task's tab of the overview shows, JSON-able (a recording property, so
+    that its blueprint can be rebuilt from the file alone, as a :class:`RunView`).
+
+    ``controllers``: the task's runs in their order (their colours); ``scene``: the
+    controllers whose last trial the 3D scene shows (empty: no scene); ``eye``: its
+    camera, as :class:`RunView`'s; ``horizon``: a trial's length, s (every run's)."""
+
+    task: str
+    controllers: tuple[str, ...]
+    horizon: float
+    outputs: tuple[str, ...]
+    inputs: tuple[str, ...]
+    scene: tuple[str, ...] = ()
+    eye: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    order: int = 0
+
+    @property
+    def prefix(self) -> str:
+        return task_prefix(self.task)
+
+    @property
+    def title(self) -> str:
+        return self.task
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self))
+
+    @classmethod
+    def from_json(cls, text: str) -> TaskView:
+        d = json.loads(text)
+        eye = d.get("eye")
+        return cls(
+            task=d["task"],
+            controllers=tuple(d["controllers"]),
+            horizon=float(d["horizon"]),
+            outputs=tuple(d["outputs"]),
+            inputs=tuple(d["inputs"]),
+            scene=tuple(d.get("scene", ())),
+            eye=None if eye is None else (tuple(eye[0]), tuple(eye[1])),
+            order=int(d.get("order", 0)),
+        )
+
+
+def run_command(name: str, directory: str | Path | None = None) -> str:
+    """The command that writes the own recording of the run ``name`` (``TASK/CONTROLLER``,
+    ``TASK/CONTROLLER@CONDITION`` under a condition set)."""
+    return f"ilc-mj report {directory or 'RESULTS_DIR'} --run-recordings --run {name}"
+
+
+def _task_groups(
+    runs: Sequence[tuple[Run, Scene | None]],
+) -> list[tuple[str, list[tuple[Run, Scene | None]]]]:
+    """The runs grouped by task (a ``task [condition]`` is its own), in order of first
+    appearance."""
+    out: dict[str, list[tuple[Run, Scene | None]]] = {}
+    for run, scene in runs:
+        out.setdefault(run.task, []).append((run, scene))
+    return list(out.items())
+
+
+def _score(run: Run) -> float:
+    """How far a run's last trial is from converging (max over channels of max |e| over
+    the tolerance; max |e| without one): the lowest is the task's best run. A run that
+    diverged or ended diverging is never the best."""
+    if not run.iterations or run.status in ("diverged", "diverging"):
+        return np.inf
+    last = run.max_error[-1]
+    value = float(np.max(last / run.tolerance)) if run.tolerance else float(np.max(last))
+    return value if np.isfinite(value) else np.inf
+
+
+def _plotted(runs: Sequence[Run]) -> list[Run]:
+    """The runs whose last trial a task's time plots show: those with a trial, on the
+    first one's time grid (a task's runs share it; one that does not is left out of the
+    time plots, not of the convergence plot or the summary)."""
+    with_trials = [r for r in runs if r.iterations]
+    if not with_trials:
+        return []
+    ref = with_trials[0]
+    return [r for r in with_trials if r.t.shape == ref.t.shape and r.dt == ref.dt]
+
+
+def _dashed(values: np.ndarray) -> np.ndarray:
+    """``values`` (n, c) with the samples that make the gaps of a dashed line set to NaN."""
+    out = np.array(values, dtype=float)
+    gap = (np.arange(out.shape[0]) % DASH[1]) >= DASH[1] - DASH[0]
+    gap[[0, -1]] = False  # the line reaches both ends of the horizon
+    out[gap] = np.nan
+    return out
+
+
+class TaskLogger:
+    """Logs one task's tab of the overview: its runs' last trials side by side.
+
+    Entities under the task's prefix ``T`` (:func:`task_prefix`; ``<u>`` a unit, one view
+    each), each one chunk: ``T/convergence/<u>`` (static, every controller's max |e| per
+    iteration on a log scale), ``T/tracking/<u>`` (the reference, dashed black, and each
+    controller's y), ``T/error/<u>`` (each controller's e and ± every tolerance),
+    ``T/input/<u>`` (each controller's u), all of the last trial on ``sim_time``;
+    ``T/scene/trials`` (each controller's last trial, its bodies in its colour: the best
+    run's opaque, the others translucent) and ``T/scene/world``; ``T/info``.
+    """
+
+    def __init__(self, task: str, runs: Sequence[tuple[Run, Scene | None]]):
+        self.stream: rr.RecordingStream | None = None  # given to :meth:`log`
+        self.task = task
+        self.runs = [r for r, _ in runs]
+        self.scenes = {r.controller: s for r, s in runs}
+        self.prefix = task_prefix(task)
+        first = self.runs[0]
+        self.out_units = first.display_units()
+        self.in_units = input_units(first.actuators)
+        self.scale = first.display_scale()
+        self.colours = {r.controller: controller_colour(i) for i, r in enumerate(self.runs)}
+        self.scene = self._scene()
+
+    def _names(self, run: Run, chans: Sequence[int], names: Sequence[str]) -> tuple[list[str], list]:
+        """Series names and colours of ``run``'s channels ``chans`` (``names``)."""
+        rgb = self.colours[run.controller]
+        if len(chans) == 1:
+            return [run.controller], [_rgba(rgb)]
+        return [f"{n} {run.controller}" for n in names], [_rgba(_lighter(rgb, j)) for j in range(len(chans))]
+
+    def _send(self, tail: str, t: np.ndarray, values: list[np.ndarray], style: dict[str, list]) -> None:
+        """One plot's columns and style (first row) in one ``send_columns`` chunk."""
+        columns = rr.SeriesLines.columns(
+            names=style["names"],
+            colors=np.array(style["colors"], dtype=np.uint8),
+            widths=style["widths"],
+            visible_series=style["visible"],
+        )
+        self.stream.send_columns(
+            f"{self.prefix}/{tail}",
+            indexes=[rr.TimeColumn("sim_time", duration=t)],
+            columns=[
+                *rr.Scalars.columns(scalars=np.concatenate(values, axis=1)),
+                *first_row(columns, t.shape[0]),
+            ],
+        )
+
+    def log_series(self) -> None:
+        """The last trial of every plotted run: tracking and error per output unit, input
+        per input unit. A run that diverged or ended diverging is logged but hidden
+        (``visible_series``: its error would set the plots' scale; the view's selection
+        panel shows it, and so does its own recording)."""
+        runs = _plotted(self.runs)
+        if not runs:
+            return
+        ref = runs[0]
+        stride = series_stride(ref.t.shape[0], ref.dt)
+        t = ref.t[::stride]
+        for unit, chans in _groups(self.out_units):
+            outs = [ref.outputs[c] for c in chans]
+            scale = self.scale[chans]
+            for kind in ("tracking", "error"):
+                style: dict[str, list] = {"names": [], "colors": [], "widths": [], "visible": []}
+                values = []
+                for run in runs:
+                    data = run.y if kind == "tracking" else run.e
+                    names, colours = self._names(run, chans, outs)
+                    style["names"] += names
+                    style["colors"] += colours
+                    style["widths"] += [TRIAL_WIDTH] * len(names)
+                    style["visible"] += [run.status not in ("diverged", "diverging")] * len(names)
+                    values.append(data[-1][::stride][:, chans] * scale)
+                if kind == "tracking":  # last: drawn over the controllers' lines, dashed
+                    style["names"] += ["reference"] if len(chans) == 1 else [f"{o} reference" for o in outs]
+                    style["colors"] += [_rgba(OVERVIEW_REFERENCE_COLOUR)] * len(chans)
+                    style["widths"] += [2.0] * len(chans)
+                    style["visible"] += [True] * len(chans)
+                    values.append(_dashed(ref.y_d[0][::stride][:, chans] * scale))
+                if kind == "error":
+                    for tol in _tolerances(runs, scale[0]):
+                        style["names"] += [
+                            f"+tolerance {tol:.3g} {unit}".rstrip(),
+                            f"−tolerance {tol:.3g} {unit}".rstrip(),
+                        ]
+                        style["colors"] += [_rgba(TOLERANCE_COLOUR)] * 2
+                        style["widths"] += [1.0, 1.0]
+                        style["visible"] += [True, True]
+                        values.append(np.tile([tol, -tol], (t.shape[0], 1)))
+                self._send(f"{kind}/{_slug(unit)}", t, values, style)
+        for unit, chans in _groups(self.in_units):
+            style = {"names": [], "colors": [], "widths": [], "visible": []}
+            values = []
+            for run in runs:
+                names, colours = self._names(run, chans, [run.actuators[c] for c in chans])
+                style["names"] += names
+                style["colors"] += colours
+                style["widths"] += [TRIAL_WIDTH] * len(names)
+                style["visible"] += [run.status not in ("diverged", "diverging")] * len(names)
+                values.append(run.u[-1][::stride][:, chans])
+            self._send(f"input/{_slug(unit)}", t, values, style)
+
+    def log_convergence(self) -> None:
+        """One static log-scale plot per output unit (:func:`task_convergence_plot`)."""
+        for unit, chans in _groups(self.out_units):
+            path = f"{self.prefix}/convergence/{_slug(unit)}"
+            plot = task_convergence_plot(self.runs, unit, chans, self.scale, self.colours)
+            self.stream.log(path, *plot, static=True)
+
+    def scene_runs(self) -> list[Run]:
+        """The runs the 3D scene shows: every one whose last trial's poses were kept, on
+        the first one's model (the same geoms)."""
+        out, geometry = [], None
+        for run in self.runs:
+            scene = self.scenes.get(run.controller)
+            if scene is None or run.iterations not in scene.trials:
+                continue
+            if geometry is None:
+                geometry = scene.geometry
+            if scene.geometry.geom_names == geometry.geom_names:
+                out.append(run)
+        return out
+
+    def best(self) -> str | None:
+        """The controller of the task's best run (:func:`_score`), None if none is."""
+        scores = [(_score(r), i, r.controller) for i, r in enumerate(self.runs)]
+        score, _, name = min(scores)
+        return name if np.isfinite(score) else None
+
+    def _scene(self) -> tuple[list[Run], Scene | None]:
+        """The scene runs and their last trials' poses, subsampled to at most
+        ``RECORDED_FRAMES`` on the shortest one's frames (keyed by rank: what the camera
+        frames and :meth:`log_scene` logs)."""
+        runs = self.scene_runs()
+        if not runs:
+            return [], None
+        last = [self.scenes[r.controller].trials[r.iterations] for r in runs]
+        m = min(p.t.shape[0] for p in last)
+        every = max(1, -(-m // RECORDED_FRAMES))
+        subs = {i: TrialPoses(p.t[:m:every], p.xpos[:m:every], p.xquat[:m:every]) for i, p in enumerate(last)}
+        return runs, Scene(self.scenes[runs[0].controller].geometry, subs)
+
+    def log_scene(self) -> None:
+        """Every scene run's last trial in one entity ``scene/trials`` (its poses in one
+        temporal chunk, sizes, colours and tip paths in one static chunk) and the world
+        geoms once."""
+        runs, scene = self.scene
+        if scene is None:
+            return
+        g = scene.geometry
+        _log_world(self.stream, f"{self.prefix}/scene/world", g)
+        subs = scene.trials
+        t = subs[0].t
+        frames = t.shape[0]
+        best = self.best()
+        columns: list[Any] = []
+        shapes: list[Any] = []
+        for kind, geoms in _moving_geoms(g).items():
+            if not geoms:
+                continue
+            cols = [_pose_arrays(g, subs[i], kind, geoms) for i in range(len(runs))]
+            pos = np.concatenate([c[0] for c in cols], axis=1).reshape(-1, 3)  # frame-major
+            quat = np.concatenate([c[1] for c in cols], axis=1).reshape(-1, 4)
+            key = "translations" if kind == "capsules" else "centers"
+            n = len(geoms) * len(runs)
+            columns += _shape_cls(kind).columns(**{key: pos, "quaternions": quat}).partition([n] * frames)
+            colours = []
+            for r in runs:
+                alpha = 1.0 if r.controller == best else OVERVIEW_ALPHA
+                colours += [_rgba(self.colours[r.controller], alpha)] * len(geoms)
+            sizes = _size_columns(g, kind, geoms)
+            tiled = {
+                k: v if isinstance(v, str) else np.concatenate([np.asarray(v)] * len(runs))
+                for k, v in sizes.items()
+            }
+            shapes.append(_shape_cls(kind).from_fields(**tiled, colors=colours))
+        if columns:
+            self.stream.send_columns(
+                f"{self.prefix}/scene/trials",
+                indexes=[rr.TimeColumn("sim_time", duration=t)],
+                columns=columns,
+            )
+        paths = [(r.controller, _tip_path(g, subs[i])) for i, r in enumerate(runs)]
+        paths = [(c, p) for c, p in paths if p is not None]
+        if paths:
+            shapes.append(
+                rr.LineStrips3D(
+                    [p for _, p in paths], colors=[_rgba(self.colours[c]) for c, _ in paths], radii=[-1.5]
+                )
+            )
+        if shapes:
+            self.stream.log(f"{self.prefix}/scene/trials", *shapes, static=True)
+
+    def log_info(self, directory: str | Path | None, names: dict[str, str] | None = None) -> None:
+        """The task's summary (:func:`task_summary_markdown`), a TextDocument ``T/info``."""
+        text = task_summary_markdown(self.task, self.runs, self.best(), self.scene[0], directory, names)
+        self.stream.log(
+            f"{self.prefix}/info", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True
+        )
+
+    def log(
+        self,
+        stream: rr.RecordingStream,
+        directory: str | Path | None = None,
+        names: dict[str, str] | None = None,
+    ) -> None:
+        """Logs the task's tab into ``stream`` (its :meth:`view` registered by the caller);
+        ``directory`` and ``names`` (controller -> run name) for the summary's command."""
+        self.stream = stream
+        self.log_convergence()
+        self.log_series()
+        self.log_scene()
+        self.log_info(directory, names)
+
+    def view(self, order: int) -> TaskView:
+        """The tab's :class:`TaskView` (its camera framed on the scene runs' last trials)."""
+        first = self.runs[0]
+        runs, scene = self.scene
+        return TaskView(
+            task=self.task,
+            controllers=tuple(r.controller for r in self.runs),
+            horizon=round(first.t.shape[0] * first.dt, 9),
+            outputs=tuple(u for u, _ in _groups(self.out_units)),
+            inputs=tuple(u for u, _ in _groups(self.in_units)),
+            scene=tuple(r.controller for r in runs),
+            eye=None if scene is None else camera(scene),
+            order=order,
+        )
+
+
+def _tolerances(runs: Sequence[Run], scale: float) -> list[float]:
+    """The distinct tolerances of ``runs`` in display units (a task's controllers may
+    have their own: the thesis' PD-type 0.6°, adaptive-type 0.35°), largest first."""
+    return sorted(
+        {round(float(r.tolerance * scale), 12) for r in runs if r.tolerance is not None}, reverse=True
+    )
+
+
+#: The region a task's convergence plot shows (its own 2D units): the box, the labels left
+#: and below it, the legend right of it.
+CONVERGENCE_FRAME = ((-50.0, -12.0), (PLOT_W + 170.0, PLOT_H + 22.0))
+LEGEND_DX = 85.0  # the legend's labels are centred this far right of the box
+
+
+def task_convergence_plot(
+    runs: Sequence[Run], unit: str, chans: Sequence[int], scale: np.ndarray, colours: dict[str, Sequence[int]]
+) -> list[Any]:
+    """Returns the static 2D archetypes of a log-scale plot of each run's max |e| per
+    iteration (the largest over the output channels ``chans``, display units): a line and
+    dots per controller in its colour, decade grid lines, every tolerance (dashed) and a
+    legend right of the box (each controller and its last max |e|). As
+    :func:`convergence_plot`: x iteration 1..K (the longest run) across ``PLOT_W``, y down
+    the screen, a LineStrips2D and a Points2D of one entity: one static chunk."""
+    chans = list(chans)
+    curves = {
+        r.controller: np.max(r.max_error[:, chans] * scale[chans], axis=1) if r.iterations else np.zeros(0)
+        for r in runs
+    }
+    tols = _tolerances(runs, float(scale[chans[0]]))
+    k = max((c.shape[0] for c in curves.values()), default=1)
+    vals = np.concatenate([*curves.values(), tols])
+    vals = vals[np.isfinite(vals) & (vals > 0)]
+    if vals.size == 0:
+        vals = np.array([1.0])
+    top, bot = np.ceil(np.log10(vals.max())), np.floor(np.log10(vals.min()))
+    if top - bot < 1:
+        bot = top - 1
+
+    def xy(i, v) -> np.ndarray:
+        x = np.asarray(i, float) * (PLOT_W / max(k - 1, 1))
+        lv = np.log10(np.clip(np.nan_to_num(np.asarray(v, float), nan=10.0**top), 10.0**bot, 10.0**top))
+        return np.stack([x, PLOT_H * (top - lv) / (top - bot)], axis=-1)
+
+    grey, dark = [170, 170, 170, 255], [80, 80, 80, 255]
+    decades = np.arange(bot, top + 1)
+    ys = PLOT_H * (top - decades) / (top - bot)
+    strips = [np.array([[0.0, y], [PLOT_W, y]]) for y in ys]
+    s_col, s_rad = [dark] * len(ys), [-0.5] * len(ys)
+    it = np.arange(k)
+    at = [[-4.0, y] for y in ys] + [[x, PLOT_H + 10.0] for x in xy(it, np.ones(k))[:, 0]]
+    text = [f"{10.0**d:g} {unit}".rstrip() for d in decades]
+    text += [str(i + 1) if k <= 15 or i % 5 == 4 or i == 0 else "" for i in it]
+    l_col = [grey] * len(at)
+    rows = len(runs) + len(tols)
+    row = min(PLOT_H / 5, (PLOT_H + 10.0) / max(rows - 1, 1))
+    legend_x = PLOT_W + LEGEND_DX  # a label is centred on its point
+    dot = np.array([[-DOT_W / 2, 0.0], [DOT_W / 2, 0.0]])
+    dots, d_col = [], []
+    for j, r in enumerate(runs):
+        c = _rgba(colours[r.controller])
+        curve = curves[r.controller]
+        if curve.shape[0]:
+            pts = xy(np.arange(curve.shape[0]), curve)
+            strips.append(pts)
+            s_col.append(c)
+            s_rad.append(-1.5)
+            dots += [p + dot for p in pts]
+            d_col += [c] * len(pts)
+        # the name alone (its last max |e| is in the summary): the labels keep their size
+        # in pixels however small the view, and a grid cell is a third of the window wide
+        at.append([legend_x, j * row])
+        text.append(r.controller if curve.shape[0] else f"{r.controller} (no trial)")
+        l_col.append(c)
+    for i, tol in enumerate(tols):
+        y = float(xy([0], [tol])[0, 1])
+        dash = PLOT_W / 60
+        dashes = [np.array([[x, y], [x + dash, y]]) for x in np.arange(0.0, PLOT_W, 2 * dash)]
+        strips += dashes
+        s_col += [_rgba(TOLERANCE_COLOUR)] * len(dashes)
+        s_rad += [-1.0] * len(dashes)
+        at.append([legend_x, (len(runs) + i) * row])
+        text.append(f"tol. {tol:.3g} {unit}".rstrip())
+        l_col.append(_rgba(TOLERANCE_COLOUR))
+    strips += dots
+    s_col += d_col
+    s_rad += [-3.0] * len(dots)
+    keep = [i for i, t in enumerate(text) if t]
+    # Two invisible points at the corners of the region to show (the box, its labels and
+    # the legend): the view frames its data, so it needs no visual bounds of its own (one
+    # blueprint chunk less per plot).
+    corners = [list(c) for c in CONVERGENCE_FRAME]
+    return [
+        rr.LineStrips2D(strips, colors=s_col, radii=s_rad),
+        rr.Points2D(
+            [at[i] for i in keep] + corners,
+            colors=[l_col[i] for i in keep] + [[0, 0, 0, 0]] * 2,
+            radii=[-1.0],
+            labels=[text[i] for i in keep] + ["", ""],
+            show_labels=True,
+        ),
+    ]
+
+
+def task_summary_markdown(
+    task: str,
+    runs: Sequence[Run],
+    best: str | None,
+    scene_runs: Sequence[Run],
+    directory: str | Path | None = None,
+    names: dict[str, str] | None = None,
+) -> str:
+    """A task's summary: a table of its controllers (status, converged at, max |e| of
+    the first and the last trial per output unit, with units), what the 3D scene shows and
+    the command that writes one run's own recording (``names``: controller -> the run's
+    name as ``ilc-mj report --run`` takes it; default ``task/controller``)."""
+    first = runs[0]
+    units, scale = first.display_units(), first.display_scale()
+    groups = _groups(units)
+    head = ["controller", "status", "converged at"]
+    for _, chans in groups:
+        what = ", ".join(first.outputs[c] for c in chans)
+        head += [f"max \\|e\\| {what}: trial 1", "last (trial)"]
+    by_tol: dict[str, list[str]] = {}
+    for r in runs:
+        if r.tolerance is not None:
+            by_tol.setdefault(f"{r.tolerance * scale[0]:.3g} {units[0]}", []).append(r.controller)
+    tols = "; ".join(f"{k} ({', '.join(v)})" if len(by_tol) > 1 else k for k, v in by_tol.items())
+    lines = [
+        f"### {task}",
+        "",
+        "Plots and 3D: each controller's **last trial**, coloured by controller; the "
+        "convergence plot: every trial (the largest max |e| over a unit's channels)"
+        + (f"; converged at: the first trial within the tolerance from then on, {tols}." if tols else "."),
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * 3 + "---:|" * (2 * len(groups)),
+    ]
+    for r in runs:
+        conv = "–" if r.tolerance is None else str(r.converged_at) if r.converged_at is not None else "no"
+        row = [r.controller, r.status, conv]
+        for u, chans in groups:
+            mx = r.max_error[:, chans] * scale[chans] if r.iterations else None
+            row += (
+                ["–", "–"]
+                if mx is None
+                else [f"{mx[0].max():.4g} {u}", f"{mx[-1].max():.4g} {u} ({r.iterations})"]
+            )
+        lines.append("| " + " | ".join(row) + " |")
+    hidden = [r for r in runs if r.status in ("diverged", "diverging")]
+    if hidden:
+        which = ", ".join(f"{r.controller} ({r.status})" for r in hidden)
+        lines += [
+            "",
+            f"Hidden in the time plots (its error would set their scale; the plot's selection panel, "
+            f"Visible series, shows it, and so does its own recording): {which}.",
+        ]
+    if scene_runs:
+        shown = ", ".join(r.controller for r in scene_runs)
+        how = (
+            f"**{best}** (lowest last max |e| over its tolerance) opaque, the others translucent"
+            if best is not None
+            else "all translucent (every run diverged)"
+        )
+        lines += ["", f"3D: the last trial of {shown}; {how}."]
+    example = runs[0].controller
+    name = (names or {}).get(example, f"{task}/{example}")
+    lines += [
+        "",
+        "One run in detail (trials 1, 2 and the last, its signals and metrics per iteration, "
+        f"earlier trials as ghosts in 3D), any controller in place of `{example}`: "
+        f"`{run_command(name, directory)}` writes `recordings/<run>.rrd` in the results "
+        "directory and prints its path.",
+    ]
+    return "\n".join(lines)
+
+
+def overview_container(view: TaskView, name: str | None = None) -> rrb.Container:
+    """Returns the layout of one task's tab, one grid of three columns: per output unit a
+    row of its convergence plot, tracking and error (the last trial of every controller),
+    then the 3D scene, the input per input unit and the summary. One container, not
+    nested ones: every container is a blueprint chunk, and a viewer's load time grows
+    with the chunks (a bench has about 35 tabs)."""
+    p = view.prefix
+
+    def ts(tail: str, title: str) -> rrb.TimeSeriesView:
+        # No x axis of its own: it fits the data, the task's horizon (see run_container).
+        # No legend: with a line per controller and channel it covered the plot (up to 14
+        # entries); a line's name shows on hover, its colour is its controller's (the
+        # convergence plot's legend and the summary name them).
+        return rrb.TimeSeriesView(origin=f"{p}/{tail}", name=title, plot_legend=rrb.PlotLegend(visible=False))
+
+    cells: list[Any] = []
+    for u in view.outputs:
+        # no visual bounds of their own either: the plot frames itself (CONVERGENCE_FRAME)
+        cells.append(
+            rrb.Spatial2DView(origin=f"{p}/convergence/{_slug(u)}", name=f"max|e| per iteration [{u}], log")
+        )
+        cells.append(ts(f"tracking/{_slug(u)}", with_unit("tracking y_d, y, last trial", u)))
+        cells.append(ts(f"error/{_slug(u)}", with_unit("error e = y_d − y, last trial", u)))
+    if view.scene:
+        eye = None
+        if view.eye is not None:
+            eye = rrb.EyeControls3D(
+                kind="Orbital", position=view.eye[0], look_target=view.eye[1], eye_up=[0, 0, 1]
+            )
+        cells.append(
+            rrb.Spatial3DView(
+                origin=f"{p}/scene", name="scene: each controller's last trial", eye_controls=eye
+            )
+        )
+    for u in view.inputs:
+        cells.append(ts(f"input/{_slug(u)}", with_unit("input u, last trial", u)))
+    cells.append(rrb.TextDocumentView(origin=f"{p}/info", name="summary"))
+    return rrb.Grid(*cells, grid_columns=3, name=name or view.title)
+
+
+def overview_blueprint(views: Sequence[TaskView], active: str | None = None) -> rrb.Blueprint:
+    """Returns the overview's layout: tabs plant > task (a level with one entry left out),
+    ``active`` (a task, ``task [condition]``, or its entity path) selected, else the
+    first; the ``sim_time`` timeline selected."""
+    views = sorted(views, key=lambda v: v.order)
+    chosen = find_view(views, active) or views[0]
+    tree: dict[str, list[TaskView]] = {}
+    for v in views:
+        tree.setdefault(v.task.partition("/")[0], []).append(v)
+    plants = []
+    for plant, tasks in tree.items():
+        items = [(v.task, overview_container(v, v.task.partition("/")[2] or v.task)) for v in tasks]
+        if len(items) == 1:
+            plants.append((plant, overview_container(tasks[0], tasks[0].task)))
+            continue
+        keys = [k for k, _ in items]
+        pick = chosen.task if chosen.task in keys else keys[0]
+        plants.append((plant, rrb.Tabs(*(c for _, c in items), active_tab=keys.index(pick), name=plant)))
+    if len(plants) == 1:
+        body = plants[0][1]
+    else:
+        keys = [k for k, _ in plants]
+        body = rrb.Tabs(*(c for _, c in plants), active_tab=keys.index(chosen.task.partition("/")[0]))
+    # The blueprint and selection panels closed: a third of the window more for the views
+    # (a tab's grid is three views wide); the time panel as a bar (sim_time, play).
+    return rrb.Blueprint(
+        body,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline="sim_time", state="collapsed"),
+    )
+
+
+def write_overview(
+    path: str | Path | None,
+    runs: Sequence[tuple[Run, Scene | None]],
+    recording_id: str,
+    *,
+    directory: str | Path | None = None,
+    names: Sequence[str] | None = None,
+    spawn: bool = False,
+    connect: str | None = None,
+) -> Path | None:
+    """Logs finished runs into one overview recording: a tab per task, its controllers'
+    last trials side by side (:class:`TaskLogger`); the ``.rrd`` file ``path`` (written
+    atomically; returned), or a spawned viewer / the gRPC address ``connect``.
+    ``directory``: the results directory the summaries' ``ilc-mj report … --run`` names;
+    ``names``: each run's name there (default ``task/controller``), in ``runs``' order.
+
+    A file gets its one blueprint first (the cameras are worked out from the scenes
+    before anything is logged), so no scratch copy is made."""
+    sink = {"spawn": True} if spawn else {"connect": connect} if connect is not None else {}
+    by_run = {id(r): n for (r, _), n in zip(runs, names or [], strict=False)}
+    loggers = [TaskLogger(task, items) for task, items in _task_groups(runs)]
+    views = [lg.view(i) for i, lg in enumerate(loggers)]
+    with Recording(
+        recording_id, path=path, blueprint=overview_blueprint(views), final=not sink, **sink
+    ) as rec:
+        for logger, view in zip(loggers, views, strict=True):
+            logger.log(
+                rec.stream, directory, {r.controller: by_run[id(r)] for r in logger.runs} if names else None
+            )
+            _VIEWS.setdefault(rec.stream, {})[view.title] = view
     return None if path is None else Path(path)
 
 
