@@ -1,7 +1,7 @@
 """The whole ``ilc-mj bench`` against the raw physics of its trials: CPU time, one run.
 
     python benchmarks/bench_whole.py [--tasks PATTERN ...] [--controllers PATTERN ...]
-                                     [-k K] [--jobs N] [--reference] [--keep DIR]
+                                     [-k K] [--jobs N] [--run-figures] [--reference] [--keep DIR]
 
 1. ``ilc-mj bench --out DIR -q`` (with the selection given; none: the whole catalogue, as
    ``make bench`` runs it) as a child process: its wall time and its CPU time, the child's
@@ -11,9 +11,12 @@
    ``_applied_inputs``) — replayed on its task's model as a plain ``mujoco.mj_step`` loop
    (``bench_step._raw``), CPU seconds of this process.
 3. The ratio bench CPU / raw CPU (target 3×, issue 12); of it, the start-up of the bench's
-   processes, every run's per-run figures and its saving (each redone in this process, CPU),
-   and the rest (the trials, the laws' updates, the scene, the report); and the jobs with
-   the largest ratio of their wall time to their raw physics.
+   processes, the report's figures (one per task, the thesis figures, the heat maps:
+   ``report.build`` redone in this process with and without them, CPU), with
+   ``--run-figures`` (passed to the bench) every run's per-run figures, every run's saving
+   (each redone in this process, CPU), and the rest (the trials, the laws' updates, the
+   scene, the report's tables); and the jobs with the largest ratio of their wall time to
+   their raw physics.
 
 ``--reference`` also runs the same bench with ``--path dm_control`` and compares the two run
 by run (``benchmarks/compare_results.py``): identical results, and the reference's CPU.
@@ -41,6 +44,7 @@ from bench_step import _applied_inputs, _raw  # noqa: E402
 
 import ilc_mj  # noqa: E402
 from ilc_mj.bench import figures as figs  # noqa: E402
+from ilc_mj.bench import report  # noqa: E402
 from ilc_mj.bench.layout import finished_runs, read_summary  # noqa: E402
 from ilc_mj.config import load_task  # noqa: E402
 
@@ -70,6 +74,8 @@ def run_bench(out: Path, args, path: str) -> tuple[float, float]:
         command += ["-k", str(args.iterations)]
     if args.jobs:
         command += ["--jobs", str(args.jobs)]
+    if args.run_figures:
+        command += ["--run-figures"]
     cpu, wall = _children_cpu(), time.perf_counter()
     done = subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, check=False)
     wall, cpu = time.perf_counter() - wall, _children_cpu() - cpu
@@ -103,20 +109,34 @@ def raw_seconds(directory: Path) -> dict[str, float]:
     return out
 
 
-def output_seconds(directory: Path) -> tuple[float, float]:
+def output_seconds(directory: Path, run_figures: bool) -> tuple[float, float]:
     """Returns the CPU seconds of what every finished run writes besides its physics, redone
-    here: its per-run figures (``figures.run_figures``, as each bench job draws them) and its
-    saved arrays and JSON (``Run.save``)."""
+    here: with ``run_figures`` its per-run figures (``figures.run_figures``, as each bench
+    job draws them with ``--run-figures``; else 0) and its saved arrays and JSON
+    (``Run.save``)."""
     figures = saving = 0.0
     summary = read_summary(directory)
     with tempfile.TemporaryDirectory() as tmp:
         for entry, run, _ in finished_runs(directory, summary):
             start = time.process_time()
-            figs.run_figures(run, Path(tmp), entry["stem"])
+            if run_figures:
+                figs.run_figures(run, Path(tmp), entry["stem"])
             middle = time.process_time()
             run.save(Path(tmp), entry["stem"])
             figures, saving = figures + middle - start, saving + time.process_time() - middle
     return figures, saving
+
+
+def report_figure_seconds(directory: Path) -> float:
+    """Returns the CPU seconds of the report's figures (what ``ilc-mj bench`` draws by
+    default): ``report.build`` of the bench's results redone here, with its figures less
+    without them (the tables, and reading the runs, are in both). The report it leaves is
+    the bench's own (figures last)."""
+    start = time.process_time()
+    report.build(directory, figures=False)
+    middle = time.process_time()
+    report.build(directory)
+    return (time.process_time() - middle) - (middle - start)
 
 
 def main() -> int:
@@ -125,6 +145,7 @@ def main() -> int:
     parser.add_argument("--controllers", action="append", help="only these controllers")
     parser.add_argument("--iterations", "-k", type=int, help="trials per run (default: each controller's)")
     parser.add_argument("--jobs", "-j", type=int, help="bench worker processes (default: the cores)")
+    parser.add_argument("--run-figures", action="store_true", help="bench --run-figures: per-run figures too")
     parser.add_argument("--reference", action="store_true", help="also the dm_control path, compared")
     parser.add_argument("--keep", metavar="DIR", help="keep the results under DIR (default: a temporary one)")
     args = parser.parse_args()
@@ -147,11 +168,17 @@ def main() -> int:
         start = processes * startup_cpu()
         label = f"  of which start-up ({processes} × imports)"
         print(f"{label:38s} {'':8s} {start:8.1f} {start / raw_total:10.2f}")
-        figures, saving = output_seconds(root / "fast")
-        for label, value in (("per-run figures (redrawn)", figures), ("saving the runs (redone)", saving)):
+        # the report's first: the runs it reads stay in the page cache for the others
+        drawn = report_figure_seconds(root / "fast")
+        figures, saving = output_seconds(root / "fast", args.run_figures)
+        parts = [("report figures (redrawn)", drawn)]
+        if args.run_figures:
+            parts.append(("per-run figures (redrawn)", figures))
+        parts.append(("saving the runs (redone)", saving))
+        for label, value in parts:
             print(f"{'  of which ' + label:38s} {'':8s} {value:8.1f} {value / raw_total:10.2f}")
-        rest = cpu - start - figures - saving
-        print(f"{'  the rest: trials, updates':38s} {'':8s} {rest:8.1f} {rest / raw_total:10.2f}")
+        rest = cpu - start - drawn - figures - saving
+        print(f"{'  the rest: trials, updates, tables':38s} {'':8s} {rest:8.1f} {rest / raw_total:10.2f}")
         if ref is not None:
             print(f"{'bench (dm_control path)':38s} {ref[0]:8.1f} {ref[1]:8.1f} {ref[1] / raw_total:10.2f}")
         print("\nlargest job wall time / its raw physics CPU:")

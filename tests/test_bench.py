@@ -66,19 +66,23 @@ def test_bench_writes_summary_runs_figures_recording_and_report(tmp_path, capsys
             "--jobs",
             "2",
             "--quiet",
+            "--run-figures",  # the workers draw each run's own figures too (not by default)
         ]
     )
     assert code == 0, capsys.readouterr().err
     assert capsys.readouterr().out.strip() == str(out)  # --quiet: only the directory
     summary = _summary(out)
     assert summary["status"] == "complete" and summary["workers"] == 2
+    assert summary["options"]["run_figures"] is True  # a --resume keeps drawing them
     assert [j["status"] for j in summary["jobs"]] == ["complete", "complete"]
     for stem in ("srv02_rigid_sine__pd", "srv02_rigid_sine__adaptive"):
         for suffix in (".json", ".npz", ".scene.npz"):
             assert (out / "runs" / f"{stem}{suffix}").is_file(), stem + suffix
         assert (out / "figures" / f"{stem}_tracking.png").is_file(), stem
     assert (out / "recording.rrd").stat().st_size > 0
-    assert "## Table 3.2" in (out / "report.md").read_text()
+    text = (out / "report.md").read_text()
+    assert "## Table 3.2" in text and "(figures/table_3_2__srv02_rigid_sine_comparison.png)" in text
+    assert "[tracking](figures/srv02_rigid_sine__adaptive_tracking.png)" in text
     assert not list(out.rglob("*.tmp")), "temporary files left behind"
 
 

@@ -6,7 +6,7 @@ import shutil
 import pytest
 
 from ilc_mj.bench import report
-from ilc_mj.bench.execute import execute
+from ilc_mj.bench.execute import execute, run_job
 from ilc_mj.bench.plan import plan
 from ilc_mj.cli import main
 from ilc_mj.config import load_task
@@ -57,7 +57,17 @@ def test_report_images_exist(results):
     text = (results / "report.md").read_text()
     links = [part.split(")")[0] for part in text.split("](")[1:]]
     assert links and all((results / link).is_file() for link in links), links
-    assert any("convergence" in link for link in links)
+    # one figure per task of each table (the thesis' Table 3.2: pd, adaptive, its baseline)
+    images = [line for line in text.splitlines() if line.startswith("![")]
+    assert "![srv02_rigid/sine comparison](figures/table_3_2__srv02_rigid_sine_comparison.png)" in images
+    assert not any("tracking" in link for link in links)  # per-run figures: on demand only
+    assert "`ilc-mj report " + str(results) + " --run-figures` draws them" in text
+    png = (results / "figures" / "table_3_2__srv02_rigid_sine_comparison.png").read_bytes()
+    assert png.startswith(b"\x89PNG") and len(png) > 10_000
+
+
+def _tables(text):
+    return [line for line in text.splitlines() if line.startswith(("|", "## ", "!["))]
 
 
 def test_report_command_rebuilds_report_and_figures(results, tmp_path, capsys):
@@ -69,14 +79,58 @@ def test_report_command_rebuilds_report_and_figures(results, tmp_path, capsys):
     (copy / "recording.rrd").unlink(missing_ok=True)
     assert main(["report", str(copy), "--quiet"]) == 0
     after = (copy / "report.md").read_text()
-
-    def tables(text):
-        return [line for line in text.splitlines() if line.startswith(("|", "## ", "!["))]
-
-    assert tables(after) == tables(before)
+    assert _tables(after) == _tables(before)
     assert "recording.rrd" in after
-    assert (copy / "figures" / "srv02_rigid_sine__pd_tracking.png").is_file()
+    figures = sorted(p.name for p in (copy / "figures").iterdir())
+    assert figures == [f"{t}__srv02_rigid_sine_comparison.png" for t in ("other_runs", "table_3_2")]
     assert (copy / "recording.rrd").is_file()
+
+
+def test_report_draws_per_run_figures_of_the_runs_named_or_of_all(results, tmp_path, capsys):
+    copy = tmp_path / "copy"
+    shutil.copytree(results, copy)
+    assert main(["report", str(copy), "--run-figures", "--run", "srv02_rigid/sine/pd", "-q"]) == 0
+    drawn = sorted(p.name for p in (copy / "figures").glob("*__*_*.png") if "comparison" not in p.name)
+    assert drawn == [f"srv02_rigid_sine__pd_{k}.png" for k in ("error", "input", "tracking")]
+    text = (copy / "report.md").read_text()
+    assert "**srv02_rigid/sine · pd**: [tracking](figures/srv02_rigid_sine__pd_tracking.png), " in text
+    assert "are not drawn for 2 of these 3 runs" in text  # Table 3.2's others
+    assert main(["report", str(copy), "--run-figures", "-q"]) == 0
+    text = (copy / "report.md").read_text()
+    assert "Per-run figures (" not in text and text.count("**srv02_rigid/sine · ") == 4
+    links = [part.split(")")[0] for part in text.split("](")[1:]]
+    assert all((copy / link).is_file() for link in links)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--run-figures", "--run", "zz"], "--run: zz: no such run (runs: srv02_rigid/sine/pd, "),
+        (["--run-figures", "--run", "srv02_rigid/sine/pdd"], "(closest: srv02_rigid/sine/pd, "),
+        (["--run", "srv02_rigid/sine/pd"], "--run: give --run-figures"),
+    ],
+)
+def test_report_run_names_a_run_of_the_directory(results, tmp_path, capsys, args, message):
+    copy = tmp_path / "copy"
+    shutil.copytree(results, copy)
+    capsys.readouterr()
+    assert main(["report", str(copy), *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.strip().count("\n") == 0, err
+    assert "srv02_rigid/sine/adaptive, srv02_rigid/sine/adaptive_off, srv02_rigid/sine/p)" in err or (
+        "give" in message
+    )
+    assert not list((copy / "figures").glob("*_tracking.png"))
+
+
+def test_a_job_redone_without_its_figures_leaves_none_of_the_old_run(tmp_path):
+    (job,) = plan(["srv02_rigid/sine"], ["pd"], 2, {"horizon_steps": 100})
+    run_job(job, tmp_path, figures=True)
+    kinds = sorted(p.name for p in (tmp_path / "figures").iterdir())
+    assert kinds == [f"srv02_rigid_sine__pd_{k}.png" for k in ("error", "input", "tracking")]
+    (tmp_path / "figures" / "srv02_rigid_sine__p_tracking.png").write_bytes(b"")  # another run's
+    run_job(job, tmp_path)
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == ["srv02_rigid_sine__p_tracking.png"]
 
 
 def test_report_without_summary_is_exit_2(tmp_path, capsys):

@@ -648,14 +648,22 @@ def test_bench_report_tables_robustness_and_what_did_not_finish(tmp_path):
     assert json.loads((directory / mx.MATRIX_JSON).read_text())["title"] == "Robustness"
 
 
-def test_bench_report_robustness_heat_maps(tmp_path, drawn):
+def test_bench_report_robustness_heat_maps_and_a_figure_per_task_under_its_condition_set(tmp_path, drawn):
     directory = _bench(tmp_path)
     text = report.build(directory).read_text()
     robust = _section(text, "## Robustness")
     images = [line for line in robust if line.startswith("![")]
-    assert images == [f"![{m.title}](matrix/{m.key}.png)" for m in mx.METRICS]
+    figure = f"![{RIGID} [noise] comparison](figures/robustness__srv02_rigid_sine_noise_comparison.png)"
+    assert images == [f"![{m.title}](matrix/{m.key}.png)" for m in mx.METRICS] + [figure]
     assert [c[1] for c in drawn if c[0] == "heatmap"] == [f"{m.key}.png" for m in mx.METRICS]
     assert all(drawn.args[f"{m.key}.png"][0]["title"] == "Robustness" for m in mx.METRICS)
+    # below the matrix: the finished runs under the set, together (the plain runs: their tables')
+    how_to = _how_to(directory)
+    assert robust[-7:] == ["", "### Each task under its condition set", "", figure, "", how_to, ""]
+    (runs,) = drawn.args["robustness__srv02_rigid_sine_noise_comparison.png"]
+    assert [(r.controller, r.max_error[-1, 0]) for r in runs] == [("pd", 0.8 * DEG)]
+    title = drawn.kwargs["robustness__srv02_rigid_sine_noise_comparison.png"]["title"]
+    assert title == f"{RIGID} [noise]: max |e| per iteration, last trial's |e(t)|"
 
 
 def _saved(directory: Path):
@@ -674,109 +682,159 @@ NOT_FINISHED = [
 ]
 
 
-def test_bench_report_figures_per_table_and_per_run(tmp_path, drawn):
+def _how_to(directory: Path, which: str = "these runs") -> str:
+    """The report's line saying how to draw the per-run figures it lacks."""
+    return (
+        "Per-run figures (tracking, error and input at trials 1, 2 and last; recorded signals) "
+        f"are not drawn for {which}: `ilc-mj report {directory} --run-figures` draws them "
+        "(`--run TASK/CONTROLLER` for one)."
+    )
+
+
+def _per_run_pngs(directory: Path, stem: str, kinds=("tracking", "error", "input")) -> None:
+    (directory / "figures").mkdir(exist_ok=True)
+    for kind in kinds:
+        (directory / "figures" / f"{stem}_{kind}.png").write_bytes(b"")
+
+
+def test_bench_report_one_figure_per_task_of_a_table_and_the_per_run_figures_there(tmp_path, drawn):
     drone = _drone()
     pd, p = _run(signals={"s": np.zeros((3, N, 1))}), _run(controller="p", law="p")
+    minjerk = _run(task="srv02_rigid/minjerk", controller="p", law="p")
     items = [
         (_entry(pd, table="Table 3.2"), pd),
         (_entry(p, table="Table 3.2"), p),
         (_entry(None, controller="q"), None),  # a job without a run first: the others still get theirs
         (_entry(drone), drone),
-        (_entry(p, task="srv02_rigid/minjerk"), _run(task="srv02_rigid/minjerk", controller="p", law="p")),
+        (_entry(minjerk), minjerk),
     ]
     directory = _results(tmp_path / "b", items)
+    # pd's own figures are all there, p's only in part: p is not linked, and counted as missing
+    _per_run_pngs(directory, "srv02_rigid_sine__pd", ("tracking", "error", "input", "signal_s"))
+    _per_run_pngs(directory, "srv02_rigid_sine__p", ("tracking", "error"))
     text = report.build(directory).read_text()
     fig = "figures/srv02_rigid_sine__pd"
     assert _section(text, "## Table 3.2")[6:] == [
         "",
-        "![srv02_rigid/sine convergence](figures/table_3_2__srv02_rigid_sine_convergence.png)",
+        "![srv02_rigid/sine comparison](figures/table_3_2__srv02_rigid_sine_comparison.png)",
         "",
         f"**{RIGID} · pd**: [tracking]({fig}_tracking.png), [error]({fig}_error.png), "
         f"[input]({fig}_input.png), [signal s]({fig}_signal_s.png)",
         "",
-        f"![{RIGID} pd tracking]({fig}_tracking.png)",
-        "",
-        f"**{RIGID} · p**: [tracking](figures/srv02_rigid_sine__p_tracking.png), "
-        "[error](figures/srv02_rigid_sine__p_error.png), [input](figures/srv02_rigid_sine__p_input.png)",
-        "",
-        f"![{RIGID} p tracking](figures/srv02_rigid_sine__p_tracking.png)",
+        _how_to(directory, "1 of these 2 runs"),
         "",
     ]
-    other = _section(text, "## Other runs")
-    assert other[7:9] == ["", "![Other runs convergence](figures/other_runs_convergence.png)"]
-    assert [line for line in other if line.startswith("**")] == [
-        "**qdrone/xyz · ilc**: [tracking](figures/qdrone_xyz__ilc_tracking.png), "
-        "[error](figures/qdrone_xyz__ilc_error.png), [input](figures/qdrone_xyz__ilc_input.png)",
-        "**srv02_rigid/minjerk · p**: [tracking](figures/srv02_rigid_minjerk__p_tracking.png), "
-        "[error](figures/srv02_rigid_minjerk__p_error.png), "
-        "[input](figures/srv02_rigid_minjerk__p_input.png)",
+    # one figure per task, never one for several tasks; one line says how to draw the rest
+    assert _section(text, "## Other runs")[7:] == [
+        "",
+        "![qdrone/xyz comparison](figures/other_runs__qdrone_xyz_comparison.png)",
+        "",
+        "![srv02_rigid/minjerk comparison](figures/other_runs__srv02_rigid_minjerk_comparison.png)",
+        "",
+        _how_to(directory),
+        "",
     ]
+    assert "tracking](" not in "\n".join(_section(text, "## Other runs"))
     assert drawn == [
         (
-            "plot_convergence",
-            "table_3_2__srv02_rigid_sine_convergence.png",
-            f"{RIGID}: max |e| per iteration",
+            "plot_comparison",
+            "table_3_2__srv02_rigid_sine_comparison.png",
+            f"{RIGID}: max |e| per iteration, last trial's |e(t)|",
         ),
-        ("run_figures", "srv02_rigid_sine__pd", None),
-        ("run_figures", "srv02_rigid_sine__p", None),
-        ("plot_convergence", "other_runs_convergence.png", "Other runs: max |e| per iteration"),
-        ("run_figures", "qdrone_xyz__ilc", None),
-        ("run_figures", "srv02_rigid_minjerk__p", None),
+        (
+            "plot_comparison",
+            "other_runs__qdrone_xyz_comparison.png",
+            "qdrone/xyz: max |e| per iteration, last trial's |e(t)|",
+        ),
+        (
+            "plot_comparison",
+            "other_runs__srv02_rigid_minjerk_comparison.png",
+            "srv02_rigid/minjerk: max |e| per iteration, last trial's |e(t)|",
+        ),
     ]
     for name, controllers in [
-        ("table_3_2__srv02_rigid_sine_convergence.png", ["pd", "p"]),
-        ("other_runs_convergence.png", ["ilc", "p"]),
+        ("table_3_2__srv02_rigid_sine_comparison.png", ["pd", "p"]),
+        ("other_runs__qdrone_xyz_comparison.png", ["ilc"]),
+        ("other_runs__srv02_rigid_minjerk_comparison.png", ["p"]),
     ]:
         assert [r.controller for r in drawn.args[name][0]] == controllers, name
+    assert drawn.args["other_runs__qdrone_xyz_comparison.png"][0][0].outputs == ("x", "z")
     # every link of the report names a file that is there
     links = [part.split(")")[0] for part in text.split("](")[1:]]
-    assert all((directory / link).is_file() for link in links)
+    assert len(links) == 7 and all((directory / link).is_file() for link in links)
 
 
-def test_per_run_figures_are_drawn_when_missing_or_asked_for(tmp_path, drawn):
+def test_per_run_figures_are_drawn_when_missing_of_every_run_or_of_the_runs_named(tmp_path, drawn):
     pd, p = _run(signals={"s": np.zeros((3, N, 1))}), _run(controller="p")
-    group = [(_entry(pd), pd), (_entry(p), p)]
-    fig_dir = tmp_path / "figures"
+    empty = _run((), (), controller="e")
+    items = [(_entry(pd), pd), (_entry(p), p), (_entry(empty), empty)]
+    directory = _results(tmp_path / "b", items)
+    fig_dir = directory / report.FIGURES
 
-    def drawn_runs(run_figures):
+    def drawn_runs(run_figures, figures=True):
         drawn.clear()
-        report._group_figures("T", group, tmp_path, fig_dir, run_figures)
-        return [stem for name, stem, _ in drawn if name == "run_figures"]
+        text = report.build(directory, figures=figures, run_figures=run_figures).read_text()
+        return [stem for name, stem, _ in drawn if name == "run_figures"], text
 
-    assert drawn_runs(None) == ["srv02_rigid_sine__pd", "srv02_rigid_sine__p"]
-    assert drawn_runs(None) == []
+    assert drawn_runs(False)[0] == []  # the default: none
+    assert report.build.__kwdefaults__["run_figures"] is False
+    assert drawn_runs(True, figures=False)[0] == []  # no figures at all
+    stems, text = drawn_runs(["srv02_rigid_sine__p"])
+    assert stems == ["srv02_rigid_sine__p"]
+    assert "**srv02_rigid/sine · p**: [tracking](figures/srv02_rigid_sine__p_tracking.png)" in text
+    assert _how_to(directory, "1 of these 2 runs") in text  # pd's still missing; e has no trials
+    assert drawn_runs(True)[0] == ["srv02_rigid_sine__pd"]  # p's are there: only the missing
+    assert drawn_runs(True)[0] == []
     (fig_dir / "srv02_rigid_sine__pd_signal_s.png").unlink()
-    assert drawn_runs(False) == []
-    assert drawn_runs(None) == ["srv02_rigid_sine__pd"]
-    assert drawn_runs(True) == ["srv02_rigid_sine__pd", "srv02_rigid_sine__p"]
+    stems, text = drawn_runs(True)
+    assert stems == ["srv02_rigid_sine__pd"] and "Per-run figures (" not in text
+    assert report.draw_run_figures([(_entry(empty), empty)], fig_dir) == []
 
 
-@pytest.mark.parametrize("runs, one_figure", [(8, True), (9, False)])
-def test_one_convergence_figure_for_a_table_of_at_most_8_runs_over_several_tasks(
-    tmp_path, drawn, runs, one_figure
-):
+def test_a_task_figure_per_task_in_order_of_appearance_whatever_the_number_of_runs(tmp_path, drawn):
     tasks = [RIGID, "srv02_rigid/minjerk"]
     group = []
-    for k in range(runs):
+    for k in range(9):
         run = _run(task=tasks[k % 2], controller=f"c{k}")
         group.append((_entry(run), run))
-    lines = report._group_figures("Table 9.9", group, tmp_path, tmp_path / "figures", False)
-    images = [line for line in lines if line.startswith("![") and "convergence" in line]
-    if one_figure:
-        assert images == ["![Table 9.9 convergence](figures/table_9_9_convergence.png)"]
-    else:
-        assert images == [
-            f"![{RIGID} convergence](figures/table_9_9__srv02_rigid_sine_convergence.png)",
-            "![srv02_rigid/minjerk convergence](figures/table_9_9__srv02_rigid_minjerk_convergence.png)",
-        ]
-    assert [c[0] for c in drawn] == ["plot_convergence"] * (1 if one_figure else 2)
+    lines = report._group_figures("Table 9.9", group, tmp_path, tmp_path / "figures")
+    assert [line for line in lines if line.startswith("![")] == [
+        f"![{RIGID} comparison](figures/table_9_9__srv02_rigid_sine_comparison.png)",
+        "![srv02_rigid/minjerk comparison](figures/table_9_9__srv02_rigid_minjerk_comparison.png)",
+    ]
+    assert lines[-2:] == ["", _how_to(tmp_path)]
+    by_file = {name: [r.controller for r in drawn.args[name][0]] for _, name, _ in drawn}
+    assert by_file == {
+        "table_9_9__srv02_rigid_sine_comparison.png": ["c0", "c2", "c4", "c6", "c8"],
+        "table_9_9__srv02_rigid_minjerk_comparison.png": ["c1", "c3", "c5", "c7"],
+    }
 
 
 def test_a_table_without_trials_has_no_figures(tmp_path, drawn):
     empty = _run((), ())
     group = [(_entry(None), None), (_entry(empty), empty)]
-    assert report._group_figures("T", group, tmp_path, tmp_path / "figures", None) == []
+    assert report._group_figures("T", group, tmp_path, tmp_path / "figures") == []
+    assert report.row_figures(group, tmp_path, tmp_path / "figures", "R", conditions_only=False) == []
     assert drawn == []
+
+
+def test_run_links_name_each_run_with_its_condition_and_say_once_how_to_draw_the_rest(tmp_path):
+    pd, noisy, p = _run(), _run(), _run(controller="p")
+    items = [(_entry(pd), pd), (_entry(noisy, condition="noise"), noisy), (_entry(p), p)]
+    _per_run_pngs(tmp_path, "srv02_rigid_sine__pd@noise")
+    assert report.run_links(items, tmp_path, tmp_path / "figures") == [
+        "",
+        f"**{RIGID} [noise] · pd**: [tracking](figures/srv02_rigid_sine__pd@noise_tracking.png), "
+        "[error](figures/srv02_rigid_sine__pd@noise_error.png), "
+        "[input](figures/srv02_rigid_sine__pd@noise_input.png)",
+        "",
+        _how_to(tmp_path, "2 of these 3 runs"),
+    ]
+    _per_run_pngs(tmp_path, "srv02_rigid_sine__pd")
+    _per_run_pngs(tmp_path, "srv02_rigid_sine__p")
+    lines = report.run_links(items, tmp_path, tmp_path / "figures")
+    assert len(lines) == 6 and not any(line.startswith("Per-run") for line in lines)
+    assert report.run_links([], tmp_path, tmp_path / "figures") == []
 
 
 # --- the flexible arm (thesis §3.4.2) -------------------------------------------------------
@@ -805,9 +863,16 @@ def test_flexible_arm_section_rows_ratios_and_thesis_figures(tmp_path, drawn):
     text = report.build(directory).read_text()
     assert text.startswith("# ilc_mj benchmark — r1\n") and "\n## Figs 3.19–3.23\n" in text
     block = _section(text, f"### {FLEX}: dead-zone inverse, tip deflection, thesis Figs 3.19–3.23")
-    # the block, then the table's own figures (those of every task in it)
-    assert block[-13] == "![Figs 3.19–3.23 convergence](figures/figs_3_19_3_23_convergence.png)"
-    assert block[:-13] == [
+    # the block, then the table's own figures (one per task in it)
+    assert block[-6:] == [
+        "",
+        "![srv02_flex/sine comparison](figures/figs_3_19_3_23__srv02_flex_sine_comparison.png)",
+        "",
+        f"![{RIGID} comparison](figures/figs_3_19_3_23__srv02_rigid_sine_comparison.png)",
+        "",
+        _how_to(directory),
+    ]
+    assert block[:-6] == [
         f"### {FLEX}: dead-zone inverse, tip deflection, thesis Figs 3.19–3.23",
         "",
         "| controller | K | RMS e trial 1 → K | RMS s [rad/s] trial 1 → K | max \\|p\\| [mm] run / trial K |",
@@ -842,9 +907,8 @@ def test_flexible_arm_section_rows_ratios_and_thesis_figures(tmp_path, drawn):
         "*Tip deflection*: max \\|p\\| per iteration, every variant",
         "",
         f"![{FLEX} tip deflection](figures/srv02_flex_sine_tip_deflection.png)",
-        "",
     ]
-    flex_calls = [c for c in drawn if c[0] not in ("plot_convergence", "run_figures")]
+    flex_calls = [c for c in drawn if c[0] != "plot_comparison"]
     caption = {f.number: f.caption for f in report.FLEX_FIGURES}
     assert flex_calls == [
         (
@@ -997,9 +1061,8 @@ def test_variants_section_per_plant_and_task_beside_the_thesis_laws(tmp_path, dr
         (_entry(noisy, condition="noise"), noisy),
     ]
     directory = _results(tmp_path / "v", items)
-    (directory / "figures").mkdir()
-    for name in ("model_free_tracking", "model_free_input", "norm_optimal_error"):
-        (directory / "figures" / f"srv02_rigid_sine__{name}.png").write_bytes(b"")
+    _per_run_pngs(directory, "srv02_rigid_sine__model_free")  # all of them: linked
+    _per_run_pngs(directory, "srv02_rigid_sine__norm_optimal", ("error",))  # not all: not linked
     text = report.build(directory).read_text()
     section = _section(text, "## Variants")
     assert section == [
@@ -1018,8 +1081,6 @@ def test_variants_section_per_plant_and_task_beside_the_thesis_laws(tmp_path, dr
         "",
         "![qdrone/xyz variants convergence](figures/variants__qdrone_xyz_convergence.png)",
         "",
-        "Per-run figures — gradient: ",
-        "",
         "### srv02_rigid",
         "",
         "#### srv02_rigid/minjerk",
@@ -1029,8 +1090,6 @@ def test_variants_section_per_plant_and_task_beside_the_thesis_laws(tmp_path, dr
         "| inversion (inversion) | not converged | 1° → 0.7° | 0.35° | 2.35 | 2 + 0 | yes | 0 | — | — |",
         "",
         "![srv02_rigid/minjerk variants convergence](figures/variants__srv02_rigid_minjerk_convergence.png)",
-        "",
-        "Per-run figures — inversion: ",
         "",
         f"#### {RIGID}",
         "",
@@ -1045,9 +1104,11 @@ def test_variants_section_per_plant_and_task_beside_the_thesis_laws(tmp_path, dr
         "",
         f"![{RIGID} variants convergence](figures/variants__srv02_rigid_sine_convergence.png)",
         "",
-        "Per-run figures — model_free: [tracking](figures/srv02_rigid_sine__model_free_tracking.png), "
-        "[input](figures/srv02_rigid_sine__model_free_input.png); "
-        "norm_optimal: [error](figures/srv02_rigid_sine__norm_optimal_error.png)",
+        f"**{RIGID} · model_free**: [tracking](figures/srv02_rigid_sine__model_free_tracking.png), "
+        "[error](figures/srv02_rigid_sine__model_free_error.png), "
+        "[input](figures/srv02_rigid_sine__model_free_input.png)",
+        "",
+        _how_to(directory, "3 of these 4 runs"),  # once, at the end of the section
         "",
     ]
     convergence = [(c[1], c[2]) for c in drawn if c[1].startswith("variants__")]
@@ -1146,6 +1207,8 @@ def test_compare_report_on_one_task_a_table_and_one_comparison_figure(tmp_path, 
         "",
         "![comparison](figures/comparison.png)",
         "",
+        _how_to(directory),
+        "",
     ]
     assert "## Matrix" not in text
     comparison = [c for c in drawn if c[0] == "plot_comparison"]
@@ -1158,7 +1221,7 @@ def test_compare_report_on_one_task_a_table_and_one_comparison_figure(tmp_path, 
     assert text.endswith(f"Run `ilc-mj bench --resume {directory}` to finish them.\n")
 
 
-def test_compare_report_over_conditions_has_the_matrix_and_no_comparison_figure(tmp_path, drawn):
+def test_compare_report_over_conditions_has_the_matrix_and_a_figure_per_row(tmp_path, drawn):
     pd, noisy = _run(), _run((10.0, 2.0, 0.8), (2.5, 2.5, 2.5))
     items = [(_entry(pd), pd), (_entry(noisy, condition="noise"), noisy)]
     directory = _results(tmp_path / "c", items, kind="compare")
@@ -1178,11 +1241,37 @@ def test_compare_report_over_conditions_has_the_matrix_and_no_comparison_figure(
     assert json.loads((directory / mx.MATRIX_JSON).read_text())["title"] == "compare c"
     assert drawn == [] and "Not finished" not in text and "![" not in text
     assert "# ilc_mj compare — c\n\n" in text and INTRO + "\n\n## Comparison\n\n| task |" in text
+    _per_run_pngs(directory, "srv02_rigid_sine__pd@noise")
     with_maps = _section(report.build(directory).read_text(), "## Matrix")
+    rows = [
+        f"![{RIGID} comparison](figures/compare__srv02_rigid_sine_comparison.png)",
+        f"![{RIGID} [noise] comparison](figures/compare__srv02_rigid_sine_noise_comparison.png)",
+    ]
     assert [line for line in with_maps if line.startswith("![")] == [
         f"![{m.title}](matrix/{m.key}.png)" for m in mx.METRICS
+    ] + rows
+    # a row per task and condition, the task as it is too; the runs under the set linked
+    assert with_maps[-10:] == [
+        "",
+        "### Each task and condition",
+        "",
+        rows[0],
+        "",
+        rows[1],
+        "",
+        f"**{RIGID} [noise] · pd**: [tracking](figures/srv02_rigid_sine__pd@noise_tracking.png), "
+        "[error](figures/srv02_rigid_sine__pd@noise_error.png), "
+        "[input](figures/srv02_rigid_sine__pd@noise_input.png)",
+        "",
+        _how_to(directory, "1 of these 2 runs"),
     ]
-    assert not any(c[0] == "plot_comparison" for c in drawn)
+    assert [c[1] for c in drawn if c[0] == "plot_comparison"] == [
+        "compare__srv02_rigid_sine_comparison.png",
+        "compare__srv02_rigid_sine_noise_comparison.png",
+    ]
+    assert [r.max_error[-1, 0] for r in drawn.args["compare__srv02_rigid_sine_noise_comparison.png"][0]] == [
+        0.8 * DEG
+    ]
 
 
 def test_compare_report_without_trials_draws_no_comparison(tmp_path, drawn):
@@ -1286,18 +1375,18 @@ def test_bench_report_without_figures_draws_none_and_asks_for_them_as_told(tmp_p
     assert drawn == [] and "![" not in text and "*Fig" not in text
     heads = [line for line in text.splitlines() if line.startswith("## ")]
     assert heads == ["## Figs 3.19–3.23", "## Variants", "## Other runs"]
-    # figures: the missing per-run ones by default, all of them or none as told
-    report.build(directory)
-    assert [c[1] for c in drawn if c[0] == "run_figures"] == [
-        "srv02_flex_sine__adaptive_dz",
-        "srv02_rigid_sine__pd",
-    ]
+    # figures: no per-run ones by default, the missing ones of every run as told
+    text = report.build(directory).read_text()
+    assert [c for c in drawn if c[0] == "run_figures"] == []
+    assert text.count("\n" + _how_to(directory) + "\n") == 3  # once in each section
     drawn.clear()
-    report.build(directory, run_figures=True)
+    text = report.build(directory, run_figures=True).read_text()
     assert [c[1] for c in drawn if c[0] == "run_figures"] == [
+        "srv02_rigid_sine__inversion",  # in the summary's order, every section's runs
         "srv02_flex_sine__adaptive_dz",
         "srv02_rigid_sine__pd",
     ]
+    assert "Per-run figures (" not in text and text.count("[tracking](figures/") == 3
     drawn.clear()
     for png in (directory / report.FIGURES).glob("*_tracking.png"):
         png.unlink()

@@ -75,12 +75,14 @@ def _init_worker(progress=None) -> None:
 
 
 def run_job(
-    job: Job, directory: Path, figures: bool = True, on_trial: Callable | None = None, path: str = "auto"
+    job: Job, directory: Path, figures: bool = False, on_trial: Callable | None = None, path: str = "auto"
 ) -> dict[str, Any]:
     """Runs one job and saves it under ``directory``; returns its summary entry.
 
-    Files appear in this order, each atomically: the scene, the figures, the run's
-    ``.npz`` and last its ``.json`` — a run's JSON on disk means it is all there.
+    Files appear in this order, each atomically: the scene, the per-run figures (with
+    ``figures``: :func:`~ilc_mj.bench.figures.run_figures`; else any of an earlier run of
+    the job are removed), the run's ``.npz`` and last its ``.json`` — a run's JSON on disk
+    means it is all there.
     Exceptions become status ``failed`` (nothing is saved).
     """
     start = time.perf_counter()
@@ -101,8 +103,10 @@ def run_job(
         runs_dir = directory / RUNS
         if run.iterations:
             env.scene().save(runs_dir / f"{job.stem}.scene.npz")
-            if figures:
-                figs.run_figures(run, directory / FIGURES, job.stem)
+        if figures:  # the per-run figures, on demand (bench --run-figures)
+            figs.run_figures(run, directory / FIGURES, job.stem)
+        else:  # a run redone without them: none of the run it replaces stays to be linked
+            figs.remove_run_figures(run, directory / FIGURES, job.stem)
         run.save(runs_dir, job.stem)
         status = run.status if run.status in FINISHED else "incomplete"
         return _entry(job, status, run.message, time.perf_counter() - start, run)
@@ -238,7 +242,7 @@ def execute(
     workers: int | None = None,
     kind: str = "bench",
     options: dict[str, Any] | None = None,
-    figures: bool = True,
+    figures: bool = False,
     resume: bool = False,
     path: str = "auto",
     on_start: Callable[[list[Job], int, Path], None] | None = None,
@@ -252,8 +256,10 @@ def execute(
     first job, ``on_done(entry, done, pending)`` after every job and
     ``on_trial(stem, finished trials)`` after every trial (for progress bars). ``path`` is
     the runner's trial path (``auto``, ``fast``, ``dm_control``: :mod:`ilc_mj.run.fast`).
-    ``summary.json`` is written before the first job (every job ``incomplete``), after
-    every job, and at the end — also when stopped by Ctrl-C or SIGTERM.
+    ``figures``: every job also draws its per-run figures (``bench --run-figures``; the
+    report draws the per-task ones). ``summary.json`` is written before the first job
+    (every job ``incomplete``), after every job, and at the end — also when stopped by
+    Ctrl-C or SIGTERM.
 
     The directory is locked while it runs (:class:`~ilc_mj.bench.layout.DirectoryLock`: an
     IlcError when another bench is writing it). With ``resume``, a finished run whose

@@ -13,8 +13,13 @@ Trials are numbered from 1 as in the thesis; a negative number counts from the e
     plot_convergence([run_a, run_b], "c.png")   # max |e| per iteration, log y, one line each
     plot_signal_peaks([run_a, run_b], "tip_deflection", "p.png", scale=1e3, unit="mm")
                                                 # max |signal| per iteration, one line each
+    plot_comparison([run_a, run_b], "t.png")    # a task's controllers: max |e| per
+                                                # iteration and last trial's |e(t)|
+    run_figures(run, "figures", stem)           # the per-run set: tracking, error, input,
+                                                # signals (on demand: --run-figures)
 
-The thesis figures of the report are these plots of chosen runs and trials, with a
+The report draws one :func:`plot_comparison` per task (its controllers together); the
+thesis figures of the report are the other plots of chosen runs and trials, with a
 ``title`` naming the figure.
 """
 
@@ -276,13 +281,18 @@ def plot_signal_peaks(
 
 
 def plot_comparison(runs: Sequence[Run], path: str | Path | None = None, title: str = "") -> Figure:
-    """Plots, for variants of one task: max |e| per iteration (log y, one line each) and
-    |e(t)| of each variant's last trial (max over channels)."""
+    """Plots, for the controllers (variants) of one task: max |e| per iteration (log y, a
+    line per run, each distinct tolerance dotted in the colour of its first run) and
+    |e(t)| of each run's last trial (max over channels; no tolerance line, which would
+    squash a converged error to the axis), in the units of :func:`convergence_metric`."""
     fig = _new_figure(2, row_height=3.0)
     ax_c, ax_e = fig.subplots(2, 1)
+    tolerances: dict[float, str] = {}
+    units: set[str] = set()
     for j, run in enumerate(runs):
         colour = VARIANT_COLOURS[j % len(VARIANT_COLOURS)]
         values, unit, tol = convergence_metric(run)
+        units.add(unit)
         label = run.controller + (
             f" (converged at {run.converged_at})" if run.converged_at is not None else ""
         )
@@ -294,45 +304,85 @@ def plot_comparison(runs: Sequence[Run], path: str | Path | None = None, title: 
             color=colour,
             label=label,
         )
-        if tol is not None:
-            ax_c.axhline(tol, color=colour, ls=":", lw=1.0)
+        if tol is not None and tol not in tolerances:
+            tolerances[tol] = colour
         if run.iterations:
-            scale = 180.0 / np.pi if run.angular and all(run.angular) else 1.0
+            scale = 180.0 / np.pi if unit == "deg" else 1.0
             abs_e = np.max(np.abs(run.e[-1]), axis=1) * scale
             ax_e.plot(run.t, abs_e, lw=0.9, color=colour, label=f"{run.controller}, trial {run.iterations}")
-        ax_c.set_ylabel(f"max |e| [{unit}]")
-        ax_e.set_ylabel(f"|e(t)| [{unit}]")
+    unit = " / ".join(sorted(units))
+    for tol, colour in tolerances.items():
+        ax_c.axhline(tol, color=colour, ls=":", lw=1.0, label=f"tolerance {tol:.3g} {unit}")
+    ax_c.set_ylabel(f"max |e| [{unit}]" if units else "max |e|")
+    ax_e.set_ylabel(f"|e(t)| [{unit}]" if units else "|e(t)|")
     ax_c.set_xlabel("iteration")
     ax_e.set_xlabel("time [s]")
+    # few ticks on the time axes, as on the per-run figures (their labels' layout is most
+    # of a figure's drawing time)
+    ax_e.xaxis.set_major_locator(MaxNLocator(TICKS, steps=STEPS))
+    ax_e.yaxis.set_major_locator(MaxNLocator(TICKS, steps=STEPS))
     for ax in (ax_c, ax_e):
         ax.grid(True, which="both", alpha=0.3)
         if runs:
             ax.legend(fontsize=7, loc="best")
-    ax_c.xaxis.get_major_locator().set_params(integer=True)
+    ax_c.xaxis.set_major_locator(MaxNLocator(TICKS + 4, integer=True))
     if runs:
-        ax_c.set_title(title or f"{runs[0].task}: " + ", ".join(r.controller for r in runs), fontsize=9)
+        ax_c.set_title(
+            title or f"{runs[0].task}: " + ", ".join(r.controller for r in runs), fontsize=9, y=1.0
+        )
     return _finish(fig, path)
+
+
+#: the per-run figures every run with trials gets, besides one per recorded signal
+RUN_FIGURE_KINDS = ("tracking", "error", "input")
+
+
+def run_figure_kinds(run: Run) -> list[str]:
+    """Returns the kinds of per-run figure :func:`run_figures` draws for ``run``
+    (``tracking``, ``error``, ``input``, ``signal_<name>`` per recorded signal), none for a
+    run without trials."""
+    if run.iterations == 0:
+        return []
+    return [*RUN_FIGURE_KINDS, *(f"signal_{n}" for n, data in run.signals.items() if data.shape[0])]
+
+
+def run_figure_path(directory: str | Path, stem: str, kind: str) -> Path:
+    """Returns where the per-run figure ``kind`` of the run ``stem`` is
+    (``<directory>/<stem>_<kind>.png``)."""
+    return Path(directory) / f"{stem}_{kind}.png"
+
+
+def has_run_figures(run: Run, directory: str | Path, stem: str) -> bool:
+    """Returns whether every per-run figure of ``run`` is in ``directory`` (False for a run
+    without trials: it has none)."""
+    kinds = run_figure_kinds(run)
+    return bool(kinds) and all(run_figure_path(directory, stem, k).is_file() for k in kinds)
+
+
+def remove_run_figures(run: Run, directory: str | Path, stem: str) -> None:
+    """Removes the per-run figures of the run ``stem`` that ``run`` would have: when a run
+    is redone without them, no figure of the run it replaces is left to be linked."""
+    for kind in run_figure_kinds(run) or RUN_FIGURE_KINDS:
+        run_figure_path(directory, stem, kind).unlink(missing_ok=True)
 
 
 def run_figures(
     run: Run, directory: str | Path, stem: str, trials: Sequence[int] = (1, 2, -1)
 ) -> dict[str, Path]:
-    """Writes the per-run figures (tracking, error, input and every signal) as
-    ``<directory>/<stem>_<kind>.png``; returns {kind: path}. Nothing for an empty run."""
-    directory = Path(directory)
-    out: dict[str, Path] = {}
-    if run.iterations == 0:
-        return out
-    jobs = {
+    """Writes the per-run figures (tracking, error, input and every signal:
+    :func:`run_figure_kinds`) as ``<directory>/<stem>_<kind>.png``; returns {kind: path}.
+    Nothing for an empty run."""
+    draw = {
         "tracking": lambda p: plot_tracking(run, trials, p),
         "error": lambda p: plot_error(run, trials, p),
         "input": lambda p: plot_input(run, trials, p),
     }
-    for name in run.signals:
-        if run.signals[name].shape[0]:
-            jobs[f"signal_{name}"] = lambda p, n=name: plot_signal(run, n, trials, p)
-    for kind, draw in jobs.items():
-        path = directory / f"{stem}_{kind}.png"
-        draw(path)
+    out: dict[str, Path] = {}
+    for kind in run_figure_kinds(run):
+        path = run_figure_path(directory, stem, kind)
+        if kind in draw:
+            draw[kind](path)
+        else:
+            plot_signal(run, kind.removeprefix("signal_"), trials, path)
         out[kind] = path
     return out

@@ -6,15 +6,22 @@ rebuilds it at any time. Runs are grouped by their controller's ``table`` field 
 each group is one markdown table: the thesis' reported numbers (the controller's
 ``[thesis]`` table, one column per key) beside ours — converged-at iteration, max |e| at
 trial 1 and at the last trial, final RMS e and max |u|, whether the task file's
-``[expect]`` holds. Below each table: max |e| per iteration (log scale, one line per
-variant) per task, and the per-run figures (tracking at trials 1, 2 and last, error,
-input, recorded signals).
+``[expect]`` holds. Below each table, per task, one figure of its controllers together
+(:func:`~ilc_mj.bench.figures.plot_comparison`: max |e| per iteration, log scale, and the
+last trial's |e(t)|). The per-run figures (tracking at trials 1, 2 and last, error,
+input, recorded signals) are drawn on demand — ``ilc-mj bench --run-figures``, or
+``ilc-mj report DIR --run-figures [--run TASK/CONTROLLER]`` (``build(run_figures=...)``)
+afterwards — and linked where they exist; where not, the report says in one line how to
+draw them (:func:`run_links`).
 
 The "Variants" table (the literature's ILC variants, ``VARIANTS``) is a section of its own,
 per plant and task: every variant beside the thesis' laws run on that task, with the extra
 (probe) experiments, whether max |e| fell monotonically, the wall time and the model's
 prediction of the first update against the observed one, and one convergence figure per
 task with a line per variant (:func:`variants_section`).
+
+The "Robustness" section (runs under the plants' condition sets) and a compare's matrix get
+the same per-task figure for each task under each condition set (:func:`row_figures`).
 
 The section that holds the flexible-arm runs (``FLEX_TASK``, thesis §3.4.2) also gets their
 comparison table (RMS e, RMS s and the recorded tip deflection p per variant) and Figs
@@ -25,7 +32,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,8 +50,8 @@ from ilc_mj.run.results import Run, atomic_write
 OTHER = "Other runs"
 #: the table of the literature's ILC variants (ilc_mj/control/policies/variants.py)
 VARIANTS = "Variants"
-#: the most lines a convergence figure gets before it is split per task
-MAX_VARIANTS = 8
+#: what the per-run figures show (the report's line saying how to draw them)
+RUN_FIGURES_WHAT = "tracking, error and input at trials 1, 2 and last; recorded signals"
 
 
 @dataclass(frozen=True)
@@ -206,10 +213,16 @@ def _image(path: Path, root: Path, alt: str) -> str:
 
 
 def build(
-    directory: str | Path, *, figures: bool = True, run_figures: bool | None = None, quiet: bool = True
+    directory: str | Path,
+    *,
+    figures: bool = True,
+    run_figures: bool | Collection[str] = False,
+    quiet: bool = True,
 ) -> Path:
     """Writes ``directory/report.md`` (and its figures) from the saved results; returns its
-    path. ``run_figures`` (default: only the missing ones) redraws the per-run figures."""
+    path. ``figures``: the per-task, thesis and matrix figures (redrawn every time).
+    ``run_figures``: also draw the missing per-run figures, of every finished run (True)
+    or of the runs of these stems; the report links those there either way."""
     directory = Path(directory)
     summary = read_summary(directory)
     fig_dir = directory / FIGURES
@@ -218,6 +231,11 @@ def build(
     runs_on_disk = finished_runs(directory, summary) if kind != "sweep" else []
     loaded = {e["stem"]: (run, scene) for e, run, scene in runs_on_disk}
     entries = summary["jobs"]
+    if figures and run_figures:
+        chosen = None if run_figures is True else set(run_figures)
+        draw_run_figures(
+            [(e, r) for e, r, _ in runs_on_disk if chosen is None or e["stem"] in chosen], fig_dir
+        )
     lines = _header(summary, directory)
 
     if kind == "sweep":
@@ -234,11 +252,16 @@ def build(
             path = fig_dir / "comparison.png"
             figs.plot_comparison(runs, path)
             lines += ["", _image(path, directory, "comparison")]
+            lines += run_links(
+                [(e, r) for e, r in group if r is not None and r.iterations], directory, fig_dir
+            )
         # the matrix (rows task × condition): its own files always, a section when it has rows
         matrix = mx.build(group, f"compare {summary.get('run_id', directory.name)}")
         _, _, images = mx.write(directory, matrix, figures)
         if not one_row:
             lines += ["", "## Matrix", ""] + mx.explanation(matrix) + mx.markdown(matrix, images, level=3)
+            if figures:
+                lines += row_figures(group, directory, fig_dir, "compare", conditions_only=False)
     else:
         robust = mx.robustness_group(entries, {s: r for s, (r, _) in loaded.items()})
         groups: dict[str, list[tuple[dict, Run | None]]] = {}
@@ -256,7 +279,7 @@ def build(
             if flex:
                 lines += flexible_arm(flex, directory, fig_dir if figures else None)
             if figures:
-                lines += _group_figures(name, group, directory, fig_dir, run_figures)
+                lines += _group_figures(name, group, directory, fig_dir)
         if robust:
             lines += robustness_section(robust, directory, figures)
     incomplete = [e for e in entries if e["status"] not in FINISHED]
@@ -328,44 +351,119 @@ def _header(summary: dict[str, Any], directory: Path) -> list[str]:
     return lines
 
 
-def _group_figures(
-    name: str, group: Sequence[tuple[dict, Run | None]], root: Path, fig_dir: Path, run_figures: bool | None
-) -> list[str]:
-    lines: list[str] = []
-    by_task: dict[str, list[Run]] = {}
-    for _, run in group:
-        if run is not None and run.iterations:
-            by_task.setdefault(run.task, []).append(run)
-    if not by_task:
+def _label(entry: dict[str, Any]) -> str:
+    """Returns how the report names a run: ``task · controller``, under a condition set
+    ``task [condition] · controller``."""
+    cond = f" [{entry['condition']}]" if entry.get("condition") else ""
+    return f"{entry['task']}{cond} · {entry['controller']}"
+
+
+def draw_run_figures(items: Sequence[tuple[dict, Run]], fig_dir: Path) -> list[str]:
+    """Draws the per-run figures (:func:`~ilc_mj.bench.figures.run_figures`) of each run of
+    ``items`` [(summary entry, Run)] that lacks any of them; returns the stems drawn."""
+    drawn = []
+    for entry, run in items:
+        if run.iterations and not figs.has_run_figures(run, fig_dir, entry["stem"]):
+            figs.run_figures(run, fig_dir, entry["stem"])
+            drawn.append(entry["stem"])
+    return drawn
+
+
+@dataclass
+class _Links:
+    """The per-run figure links of a report section, and how many of its runs have none."""
+
+    root: Path
+    fig_dir: Path
+    runs: int = 0
+    missing: int = 0
+
+    def lines(self, items: Sequence[tuple[dict, Run]]) -> list[str]:
+        """Returns the lines linking the per-run figures of the runs of ``items`` that have
+        them all (``**task · controller**: [tracking](...), ...``); counts the others."""
+        lines: list[str] = []
+        for entry, run in items:
+            self.runs += 1
+            stem = entry["stem"]
+            if not figs.has_run_figures(run, self.fig_dir, stem):
+                self.missing += 1
+                continue
+            links = [
+                f"[{k.replace('_', ' ')}]({_rel(figs.run_figure_path(self.fig_dir, stem, k), self.root)})"
+                for k in figs.run_figure_kinds(run)
+            ]
+            lines += ["", f"**{_label(entry)}**: " + ", ".join(links)]
         return lines
-    all_runs = [r for runs in by_task.values() for r in runs]
-    lines.append("")
-    if len(by_task) > 1 and len(all_runs) <= MAX_VARIANTS:
-        path = fig_dir / f"{slug(name)}_convergence.png"
-        figs.plot_convergence(all_runs, path, title=f"{name}: max |e| per iteration")
-        lines.append(_image(path, root, f"{name} convergence"))
-    else:
-        for task, runs in by_task.items():
-            path = fig_dir / f"{slug(name)}__{slug(task)}_convergence.png"
-            figs.plot_convergence(runs, path, title=f"{task}: max |e| per iteration")
-            lines.append(_image(path, root, f"{task} convergence"))
-    for entry, run in group:
-        if run is None or not run.iterations:
-            continue
-        stem = entry["stem"]
-        expected = {"tracking", "error", "input", *(f"signal_{s}" for s in run.signals)}
-        missing = any(not (fig_dir / f"{stem}_{k}.png").is_file() for k in expected)
-        if run_figures or (run_figures is None and missing):
-            figs.run_figures(run, fig_dir, stem)
-        kinds = sorted(expected, key=lambda k: (k != "tracking", k))
-        lines += [
+
+    def how_to(self) -> list[str]:
+        """Returns the one line saying how to draw the missing per-run figures (none when
+        every run of the section has them)."""
+        if not self.missing:
+            return []
+        which = "these runs" if self.missing == self.runs else f"{self.missing} of these {self.runs} runs"
+        return [
             "",
-            f"**{entry['task']} · {entry['controller']}**: "
-            + ", ".join(f"[{k.replace('_', ' ')}]({FIGURES}/{stem}_{k}.png)" for k in kinds),
-            "",
-            _image(fig_dir / f"{stem}_tracking.png", root, f"{entry['task']} {entry['controller']} tracking"),
+            f"Per-run figures ({RUN_FIGURES_WHAT}) are not drawn for {which}: "
+            f"`ilc-mj report {self.root} --run-figures` draws them (`--run TASK/CONTROLLER` for one).",
         ]
-    return lines
+
+
+def run_links(items: Sequence[tuple[dict, Run]], root: Path, fig_dir: Path) -> list[str]:
+    """Returns the lines linking the per-run figures of the runs of ``items`` that have them
+    and, when some run has not, one line saying how to draw them."""
+    links = _Links(root, fig_dir)
+    return links.lines(items) + links.how_to()
+
+
+def _task_figure(items: Sequence[tuple[dict, Run]], path: Path, label: str, links: _Links) -> list[str]:
+    """Draws one task's controllers together (:func:`~ilc_mj.bench.figures.plot_comparison`)
+    at ``path``; returns its image line and the per-run links of ``items``."""
+    title = f"{label}: max |e| per iteration, last trial's |e(t)|"
+    figs.plot_comparison([r for _, r in items], path, title=title)
+    return ["", _image(path, links.root, f"{label} comparison"), *links.lines(items)]
+
+
+def _group_figures(
+    name: str, group: Sequence[tuple[dict, Run | None]], root: Path, fig_dir: Path
+) -> list[str]:
+    """Returns a thesis table's figure lines: per task, its controllers of the table
+    together (``<table>__<task>_comparison.png``) and their per-run figures' links."""
+    by_task: dict[str, list[tuple[dict, Run]]] = {}
+    for entry, run in group:
+        if run is not None and run.iterations:
+            by_task.setdefault(run.task, []).append((entry, run))
+    links = _Links(root, fig_dir)
+    lines: list[str] = []
+    for task, items in by_task.items():
+        path = fig_dir / f"{slug(name)}__{slug(task)}_comparison.png"
+        lines += _task_figure(items, path, task, links)
+    return lines + links.how_to()
+
+
+def row_figures(
+    group: Sequence[tuple[dict, Run | None]],
+    root: Path,
+    fig_dir: Path,
+    prefix: str,
+    conditions_only: bool = True,
+) -> list[str]:
+    """Returns a matrix's per-row figure lines under their own heading: for each task
+    under each condition set (``conditions_only``; else each row), its controllers
+    together (``<prefix>__<task>_<condition>_comparison.png``) and their per-run links."""
+    rows: dict[tuple[str, str], list[tuple[dict, Run]]] = {}
+    for entry, run in group:
+        cond = entry.get("condition") or ""
+        if run is not None and run.iterations and (cond or not conditions_only):
+            rows.setdefault((entry["task"], cond), []).append((entry, run))
+    if not rows:
+        return []
+    head = "Each task under its condition set" if conditions_only else "Each task and condition"
+    links = _Links(root, fig_dir)
+    lines = ["", f"### {head}"]
+    for (task, cond), items in rows.items():
+        path = fig_dir / f"{slug(prefix)}__{slug(task)}{'_' + slug(cond) if cond else ''}_comparison.png"
+        lines += _task_figure(items, path, f"{task} [{cond}]" if cond else task, links)
+    return lines + links.how_to()
 
 
 def _rms_signal(run: Run, name: str) -> np.ndarray | None:
@@ -468,7 +566,10 @@ def robustness_section(group: Sequence[tuple[dict, Run | None]], root: Path, fig
     condition, columns controllers; ``matrix.md``, ``matrix.json``, heat maps)."""
     matrix = mx.build(group, "Robustness")
     _, _, images = mx.write(root, matrix, figures)
-    return ["", "## Robustness", ""] + mx.explanation(matrix) + mx.markdown(matrix, images, level=3)
+    lines = ["", "## Robustness", ""] + mx.explanation(matrix) + mx.markdown(matrix, images, level=3)
+    if figures:
+        lines += row_figures(group, root, root / FIGURES, "Robustness")
+    return lines
 
 
 # --- the literature's variants -----------------------------------------------------------
@@ -563,6 +664,7 @@ def variants_section(
     tasks: dict[str, list[tuple[dict, Run | None]]] = {}
     for entry, run in group:
         tasks.setdefault(entry["task"], []).append((entry, run))
+    links = None if fig_dir is None else _Links(root, fig_dir)
     plants: dict[str, list[str]] = {}
     for task in tasks:
         plants.setdefault(task.split("/")[0], []).append(task)
@@ -587,15 +689,5 @@ def variants_section(
                     runs, path, labels=labels, title=f"{task}: the variants, max |e| per iteration"
                 )
                 lines += ["", _image(path, root, f"{task} variants convergence")]
-                links = [
-                    f"{e['controller']}: "
-                    + ", ".join(
-                        f"[{k}]({FIGURES}/{e['stem']}_{k}.png)"
-                        for k in ("tracking", "error", "input")
-                        if (fig_dir / f"{e['stem']}_{k}.png").is_file()
-                    )
-                    for e, r in tasks[task]
-                    if r is not None and r.iterations
-                ]
-                lines += ["", "Per-run figures — " + "; ".join(links)]
-    return lines
+                lines += links.lines([(e, r) for e, r in tasks[task] if r is not None and r.iterations])
+    return lines + (links.how_to() if links is not None else [])
