@@ -812,7 +812,8 @@ def _cmd_verify(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    """``ilc-mj report RESULTS_DIR``: rebuild report.md and every figure from saved files."""
+    """``ilc-mj report RESULTS_DIR``: rebuild report.md and its figures from saved files (the
+    runs' own figures with ``--run-figures``, their recordings with ``--run-recordings``)."""
     directory = Path(args.results)
     summary = read_summary(directory)
     check_directory(directory, "RESULTS_DIR")
