@@ -189,25 +189,31 @@ def mix(u, a_inv, lo, hi) -> np.ndarray:
     f = A⁻¹·U when that fits [lo, hi] per rotor. Otherwise the yaw part A⁻¹·[0, 0, 0, τ_z]
     is scaled by the largest factor in [0, 1] that keeps every rotor in range (yaw gives
     way first), then every rotor is clipped (the torques are then what the clipping
-    leaves). ``a_inv`` (4, 4) may be an array or nested lists; scalar arithmetic, because
-    this runs every control step and numpy's per-call cost dominates at this size.
-    """
-    u0, u1, u2, u3 = map(float, u)  # map and loops, not generator expressions: per-step cost
+    leaves). ``a_inv`` (4, 4) may be an array or nested lists; the arithmetic is
+    :func:`mix_list`'s."""
     rows = a_inv.tolist() if isinstance(a_inv, np.ndarray) else a_inv
-    lo = list(map(float, lo))
-    hi = list(map(float, hi))
-    rest = [r[0] * u0 + r[1] * u1 + r[2] * u2 for r in rows]
-    yaw = [r[3] * u3 for r in rows]
-    f = [a + b for a, b in zip(rest, yaw, strict=True)]
-    for j in range(4):
-        if not lo[j] <= f[j] <= hi[j]:
-            break
-    else:
-        return np.array(f)
+    return np.array(mix_list(list(map(float, u)), rows, list(map(float, lo)), list(map(float, hi))))
+
+
+def mix_list(u: list[float], rows: list[list[float]], lo: list[float], hi: list[float]) -> list[float]:
+    """Returns :func:`mix` as a list of floats (the per-step form, run every control step:
+    scalar arithmetic unrolled over the four rotors, because numpy's and a loop's per-call
+    costs dominate at this size). ``u`` (4,) floats, ``rows`` A⁻¹ as 4 lists of 4 floats,
+    ``lo``/``hi`` (4,) floats."""
+    u0, u1, u2, u3 = u
+    (a0, b0, c0, d0), (a1, b1, c1, d1), (a2, b2, c2, d2), (a3, b3, c3, d3) = rows
+    rest = [a0 * u0 + b0 * u1 + c0 * u2, a1 * u0 + b1 * u1 + c1 * u2, a2 * u0 + b2 * u1 + c2 * u2,
+            a3 * u0 + b3 * u1 + c3 * u2]  # fmt: skip
+    yaw = [d0 * u3, d1 * u3, d2 * u3, d3 * u3]
+    f = [rest[0] + yaw[0], rest[1] + yaw[1], rest[2] + yaw[2], rest[3] + yaw[3]]
+    lo0, lo1, lo2, lo3 = lo
+    hi0, hi1, hi2, hi3 = hi
+    if lo0 <= f[0] <= hi0 and lo1 <= f[1] <= hi1 and lo2 <= f[2] <= hi2 and lo3 <= f[3] <= hi3:
+        return f
     scale = 1.0
     for j in range(4):
         if yaw[j] > 0.0 and f[j] > hi[j]:
             scale = min(scale, max(hi[j] - rest[j], 0.0) / yaw[j])
         elif yaw[j] < 0.0 and f[j] < lo[j]:
             scale = min(scale, max(rest[j] - lo[j], 0.0) / -yaw[j])
-    return np.array([min(max(rest[j] + scale * yaw[j], lo[j]), hi[j]) for j in range(4)])
+    return [min(max(rest[j] + scale * yaw[j], lo[j]), hi[j]) for j in range(4)]

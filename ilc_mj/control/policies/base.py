@@ -60,6 +60,7 @@ class ILCPolicy:
         # into (N, channels) arrays by trial_record()
         self._names: tuple[str, ...] = ()
         self._rows: tuple[list, ...] = ()
+        self._clear_rows()
         self._record: dict[str, np.ndarray] | None = None
         self.last_signals: dict[str, object] = {}
 
@@ -120,12 +121,12 @@ class ILCPolicy:
             u = list(map(min, map(max, map(float, action), self._lo), self._hi))
         if k == 0:
             self._start_record(u, e, signals)
-        u_rows, e_rows, e_dot_rows, *signal_rows = self._rows
-        u_rows[k] = u
-        e_rows[k] = e
-        e_dot_rows[k] = e_dot
-        for column, value in zip(signal_rows, signals, strict=False):  # lengths checked at k = 0
-            column[k] = value
+        self._u_rows[k] = u
+        self._e_rows[k] = e
+        self._e_dot_rows[k] = e_dot
+        if signals:
+            for column, value in zip(self._signal_rows, signals, strict=False):  # lengths checked at k = 0
+                column[k] = value
         self._record = None
         self._pending = True
         self._k = k + 1
@@ -147,7 +148,14 @@ class ILCPolicy:
             [zero_e] * n,
             *([0.0 if np.ndim(v) == 0 else [0.0] * len(v)] * n for v in signals),
         )
+        # the same lists by name: step_arrays writes one row of each per sample
+        self._u_rows, self._e_rows, self._e_dot_rows = self._rows[:3]
+        self._signal_rows = self._rows[3:]
         self._record = None
+
+    def _clear_rows(self) -> None:
+        self._u_rows = self._e_rows = self._e_dot_rows = None
+        self._signal_rows: tuple[list, ...] = ()
 
     def planned_input(self) -> np.ndarray | None:
         """Returns the whole trial's input (N, n_actions), clipped as :meth:`step_arrays`
@@ -162,6 +170,7 @@ class ILCPolicy:
         if self.signal_names():
             raise RuntimeError(f"{type(self).__name__}: a trial with signals is recorded step by step")
         self._names, self._rows = (), ()
+        self._clear_rows()
         self._record = {"u": u, "error": error, "error_rate": error_rate}
         self._pending = True
         self._k = self.horizon
@@ -190,6 +199,7 @@ class ILCPolicy:
         if self.learning:
             self.learn(self.trial_record())
         self._rows, self._record = (), None
+        self._clear_rows()
         self._pending = False
         self.iteration += 1
 

@@ -48,10 +48,10 @@ from typing import Any
 import numpy as np
 
 from ilc_mj.control.laws.hierarchical import sliding_ilc_update
-from ilc_mj.control.policies.base import ILCPolicy
+from ilc_mj.control.policies.base import ILCPolicy, stack_rows
 from ilc_mj.env.spec import LawContext
 from ilc_mj.plants import plant_module
-from ilc_mj.plants.qdrone import allocation_matrix, mix
+from ilc_mj.plants.qdrone import allocation_matrix, mix_list
 from ilc_mj.schema import bounds
 
 AIRFRAME = "qdrone"  # the drone's body in models/qdrone.xml and gimbal.xml
@@ -208,8 +208,10 @@ class _SlidingILC:
     def _rows(self) -> None:
         self._h_rows = self.h.tolist()
         self._theta_rows = self.theta.tolist()
-        self._s_rows = self.s.tolist()
-        self._y_rows = self.y.tolist()
+        # s and Y are written at every sample of the trial: rows of zeros shared until then
+        zero = [0.0] * self.s.shape[1]
+        self._s_rows = [zero] * len(self._h_rows)
+        self._y_rows = [zero] * len(self._h_rows)
 
     def control(self, k: int, s: list[float], y: list[float]) -> list[float]:
         """Returns u = Θ̂(k)·Y + β·(L + Γ·Y²)·s + H(k) per channel; records s and Y."""
@@ -224,8 +226,9 @@ class _SlidingILC:
         return [t * y_c + bl * s_c + h_c for t, y_c, bl, s_c, h_c in zip(th, y, self._bl, s, h, strict=False)]
 
     def learn(self) -> None:
-        self.s = np.array(self._s_rows)
-        self.y = np.array(self._y_rows)
+        n = len(self._s_rows)
+        self.s = stack_rows(self._s_rows, n)
+        self.y = stack_rows(self._y_rows, n)
         self.h, self.theta = sliding_ilc_update(
             self.h,
             self.theta,
@@ -314,7 +317,7 @@ class GimbalILCPolicy(_RotorPolicy):
         super().__init__(gains, horizon, action_spec)
         self.attitude = self._attitude_loop(gains)
         self._alpha = (gains.alpha_att, gains.alpha_yaw)
-        self._thrust = self._mass(gains) * self.airframe.gravity
+        self._thrust = float(self._mass(gains) * self.airframe.gravity)
 
     def act_arrays(self, k, t, e, e_dot, ref_rate, ref_accel, extra):
         self._clock(k, t)
@@ -325,8 +328,8 @@ class GimbalILCPolicy(_RotorPolicy):
         s = [ed_r + a_r * e_r, 0.0, ed_y + a_y * e_y]
         y = [acc_r + a_r * ed_r, 0.0, acc_y + a_y * ed_y]
         tau = self.attitude.control(k, s, y)
-        u = (self._thrust, tau[0], 0.0, tau[2])
-        return mix(u, self._a_inv, self._lo, self._hi), ((s[0], s[2]),)
+        u = [self._thrust, tau[0], 0.0, tau[2]]
+        return mix_list(u, self._a_inv, self._lo, self._hi), ((s[0], s[2]),)
 
     def learn(self, record):
         self.attitude.learn()
@@ -395,7 +398,7 @@ class DroneILCPolicy(_RotorPolicy):
         y_a = [qr * ed_a[0], qp * ed_a[1], apsi + qy * edpsi]
         tau = self.attitude.control(k, s_a, y_a)
 
-        f = mix((thrust, tau[0], tau[1], tau[2]), self._a_inv, self._lo, self._hi)
+        f = mix_list([thrust, tau[0], tau[1], tau[2]], self._a_inv, self._lo, self._hi)
         return f, ((s_p[0], s_p[1], s_p[2], s_a[2]),)
 
     def learn(self, record):
