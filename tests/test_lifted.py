@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 import ilc_mj
+from ilc_mj.control import lifted as lifted_module
 from ilc_mj.control.laws import classic as laws
 from ilc_mj.control.laws import variants
 from ilc_mj.control.lifted import (
@@ -343,3 +344,65 @@ def test_linear_system_checks_its_shapes():
         LinearSystem(np.eye(2), np.ones((3, 1)), np.ones((1, 2)), np.zeros((1, 1)))
     with pytest.raises(ValueError, match="horizon 30 is shorter"):
         forward(random_ltv(), np.zeros((40, 2)))
+
+
+# --- the per-process cache -----------------------------------------------------------------
+
+
+def test_content_key_is_the_contents_not_the_object():
+    a = np.arange(6.0).reshape(2, 3)
+    key = lifted_module.content_key("x", a, 1e-4, 3)
+    assert key == lifted_module.content_key("x", a.copy(), 1e-4, 3)
+    assert key == lifted_module.content_key("x", np.asfortranarray(a), 1e-4, 3)  # memory order
+    for other in (
+        ("y", a, 1e-4, 3),
+        ("x", a.reshape(3, 2), 1e-4, 3),  # shape
+        ("x", a.astype(np.float32), 1e-4, 3),  # dtype
+        ("x", np.where(a == 5.0, np.nextafter(5.0, 6.0), a), 1e-4, 3),  # one value one ulp off
+        ("x", a, np.nextafter(1e-4, 1.0), 3),  # a float by its exact repr
+        ("x", a, 1e-4, 4),
+        ("x", a, 1e-4),  # fewer parts
+        ("x", a, (1e-4, 3)),  # grouped differently
+    ):
+        assert lifted_module.content_key(*other) != key, other
+    s1 = LinearSystem(np.eye(2), np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)))
+    s2 = LinearSystem(np.eye(2), np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)))
+    assert lifted_module.content_key(s1) == lifted_module.content_key(s2)
+    s3 = LinearSystem(np.eye(2), np.ones((2, 1)), np.ones((1, 2)), np.full((1, 1), 1e-300))
+    assert lifted_module.content_key(s1) != lifted_module.content_key(s3)
+
+
+def test_per_process_keeps_results_by_contents_within_its_bounds(monkeypatch):
+    lifted_module.clear_cache()
+    calls = []
+
+    def compute(value):
+        calls.append(value)
+        return value
+
+    assert lifted_module.per_process("k", (np.ones(3),), lambda: compute(1.0)) == 1.0
+    assert lifted_module.per_process("k", (np.ones(3),), lambda: compute(2.0)) == 1.0  # a hit
+    assert lifted_module.per_process("j", (np.ones(3),), lambda: compute(3.0)) == 3.0  # another kind
+    assert calls == [1.0, 3.0]
+    # at most CACHE_ENTRIES results: the least recently used goes first
+    monkeypatch.setattr(lifted_module, "CACHE_ENTRIES", 2)
+    lifted_module.per_process("k", (np.ones(3),), lambda: compute(9.0))  # "k" used last
+    lifted_module.per_process("m", (), lambda: compute(4.0))  # evicts "j"
+    assert lifted_module.per_process("k", (np.ones(3),), lambda: compute(9.0)) == 1.0
+    assert lifted_module.per_process("j", (np.ones(3),), lambda: compute(5.0)) == 5.0
+    assert calls == [1.0, 3.0, 4.0, 5.0]
+    # at most CACHE_BYTES together; a result bigger than that is computed and not kept
+    lifted_module.clear_cache()
+    monkeypatch.setattr(lifted_module, "CACHE_ENTRIES", 16)
+    monkeypatch.setattr(lifted_module, "CACHE_BYTES", 100)
+    lifted_module.per_process("a", (), lambda: compute("a"), nbytes=60)
+    lifted_module.per_process("b", (), lambda: compute("b"), nbytes=40)  # 100: both kept
+    assert lifted_module.per_process("a", (), lambda: compute("a2"), nbytes=60) == "a"
+    lifted_module.per_process("c", (), lambda: compute("c"), nbytes=1)  # 101: "b" goes
+    assert lifted_module.per_process("b", (), lambda: compute("b2"), nbytes=40) == "b2"
+    assert lifted_module.per_process("big", (), lambda: compute("big"), nbytes=101) == "big"
+    assert lifted_module.per_process("big", (), lambda: compute("big2"), nbytes=101) == "big2"
+    assert calls[-4:] == ["c", "b2", "big", "big2"]
+    lifted_module.clear_cache()
+    assert lifted_module.per_process("a", (), lambda: compute("a3")) == "a3"
+    lifted_module.clear_cache()

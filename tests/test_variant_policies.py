@@ -179,6 +179,57 @@ def test_a_policy_that_only_probes_is_stopped():
         run_trials(env, policy, 2)
 
 
+def test_lti_norm_and_riccati_gains_are_kept_per_process_by_contents(rigid_model, monkeypatch):
+    system, _ = rigid_model
+    lifted.clear_cache()
+    calls = {"norm": 0, "riccati": 0}
+    norm, gains = lifted.lifted_norm, v.riccati_gains
+
+    def counted(name, f):
+        def wrapper(*args, **kwargs):
+            calls[name] += 1
+            return f(*args, **kwargs)
+
+        return wrapper
+
+    monkeypatch.setattr(lifted, "lifted_norm", counted("norm", norm))
+    monkeypatch.setattr(v, "riccati_gains", counted("riccati", gains))
+    twin = lifted.LinearSystem(system.a.copy(), system.b.copy(), system.c.copy(), system.d.copy())
+    first = pv.power_norm(system, N)
+    assert first == norm(system, N, iterations=60, rtol=1e-8, seed=0)  # bitwise
+    assert pv.power_norm(twin, N) == first and calls["norm"] == 1  # the same contents: kept
+    assert pv.power_norm(system, N - 1) != first and calls["norm"] == 2  # another horizon
+    g1 = pv.riccati_gains(system, N, 1.0, 1e-4, 0.0)
+    assert pv.riccati_gains(twin, N, 1.0, 1e-4, 0.0) is g1 and calls["riccati"] == 1
+    fresh = gains(system, N, 1.0, 1e-4, 0.0)
+    for key in ("q", "r", "s", "k", "huu_inv", "acl_t"):
+        np.testing.assert_array_equal(getattr(g1, key), getattr(fresh, key))
+        assert not getattr(g1, key).flags.writeable, key  # shared: read-only
+    pv.riccati_gains(system, N, 1.0, 2e-4, 0.0)  # other weights: computed
+    q = np.array([[1.0]])
+    pv.riccati_gains(system, N, q, 1e-4, 0.0)
+    assert q.flags.writeable and calls["riccati"] == 3  # the caller's weight is not frozen
+    # an LTV model changes every update: computed each time, never kept
+    ltv = system.over(N)
+    pv.power_norm(ltv, N), pv.power_norm(ltv, N)
+    pv.riccati_gains(ltv, N, 1.0, 1e-4, 0.0), pv.riccati_gains(ltv, N, 1.0, 1e-4, 0.0)
+    assert calls == {"norm": 4, "riccati": 5}
+    lifted.clear_cache()
+
+
+@pytest.mark.parametrize("law", ["gradient", "constrained"])
+def test_a_run_with_the_kept_model_work_is_bitwise_a_fresh_one(law):
+    # the second run finds ‖G‖ (gradient, step bound) or the Riccati gains (constrained) kept
+    runs = []
+    lifted.clear_cache()
+    for _ in range(2):
+        spec, env, policy = make_variant(RIGID, law, **({"step": "bound"} if law == "gradient" else {}))
+        runs.append(run_trials(env, policy, 3, horizon=N, outputs=spec.outputs, angular=spec.angular))
+    np.testing.assert_array_equal(runs[0].u, runs[1].u)
+    assert runs[0].theory["factor"] == runs[1].theory["factor"]
+    lifted.clear_cache()
+
+
 # --- the dead-zone inverse on the flexible arm --------------------------------------------
 
 

@@ -534,6 +534,22 @@ def test_constrained_feasible_refuses_nan_and_checks_every_sample_and_channel():
     assert no_rate.feasible(np.array([[-1.0, 1.0], [1.0, -1.0]]))  # changes of 2: no rate bound
 
 
+def test_constrained_qp_takes_given_riccati_gains_for_its_free_step(monkeypatch):
+    # gains of S = 1 handed to a QP of S = 0: the free step is theirs (the caller's promise),
+    # and none are computed
+    gains = v.riccati_gains(FIRST_ORDER, 2, 1.0, 1.0, 1.0)
+    monkeypatch.setattr(v, "riccati_gains", lambda *a, **k: pytest.fail("gains recomputed"))
+    qp = v.ConstrainedQP(FIRST_ORDER, 2, 1.0, 1.0, 0.0, gains=gains)
+    out = qp.solve(col(1, 0), col(1, 1), 1)
+    np.testing.assert_array_equal(out, col(1, 0) + v.riccati_step(gains, col(1, 0), col(1, 1)))
+    np.testing.assert_allclose(out, col(13 / 11, 3 / 11), atol=1e-14)
+    message = "ConstrainedQP: gains are for a LinearSystem over the QP's 3 samples"
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        v.ConstrainedQP(FIRST_ORDER, 3, gains=gains)  # gains over 2 samples
+    with pytest.raises(ValueError, match="gains are for a LinearSystem over the QP's 2 samples"):
+        v.ConstrainedQP(G2, 2, gains=gains)  # a dense G has no Riccati gains
+
+
 def test_constrained_update_passes_free_first_on():
     # e = [1, 1] on G2, Q = R = 1, no bounds: with free_first the Cholesky step, exact to
     # round-off (OSQP's ADMM to 1e-6 is what free_first=False gives without polishing)

@@ -25,8 +25,11 @@ control's ``ctrlrange`` limit). For a map that is linear the result is exact to 
 from __future__ import annotations
 
 import copy
+import hashlib
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import mujoco
 import numpy as np
@@ -293,6 +296,61 @@ def lifted_norm(model: Model, n: int, iterations: int = 200, rtol: float = 1e-10
             break
         sigma2 = new
     return float(np.sqrt(sigma2))
+
+
+# --- a per-process cache on contents -------------------------------------------------------
+
+T = TypeVar("T")
+
+CACHE_ENTRIES = 16
+"""How many results :func:`per_process` keeps (least recently used dropped first)."""
+CACHE_BYTES = 128 * 2**20
+"""How many bytes of arrays its results may hold together (a flexible arm's Riccati gains
+over 20000 samples are 81 MB; a bigger result is computed and not kept)."""
+
+_CACHE: OrderedDict[bytes, tuple[object, int]] = OrderedDict()
+
+
+def content_key(*parts) -> bytes:
+    """Returns a digest of the contents of ``parts``: an array by its dtype, shape and bytes,
+    a :class:`LinearSystem` by its four arrays, anything else by its ``repr`` (exact for
+    floats, ints, strings and tuples of them). Equal contents give equal keys, whatever the
+    objects' identities."""
+    digest = hashlib.blake2b(digest_size=20)
+    for part in parts:
+        if isinstance(part, LinearSystem):
+            digest.update(content_key(part.a, part.b, part.c, part.d))
+        elif isinstance(part, np.ndarray):
+            digest.update(repr((part.dtype.str, part.shape)).encode())
+            digest.update(np.ascontiguousarray(part).tobytes())
+        else:
+            digest.update(repr(part).encode())
+        digest.update(b"\x00")
+    return digest.digest()
+
+
+def per_process(kind: str, parts: tuple, compute: Callable[[], T], nbytes: int = 0) -> T:
+    """Returns ``compute()``, kept for this process under the contents of ``(kind, *parts)``
+    (:func:`content_key`): ``parts`` must be everything the result depends on, so a hit is
+    the result a new computation would give, bitwise (a bench worker runs many jobs on the
+    same model and horizon). Keep only results nobody mutates (floats, read-only arrays);
+    ``nbytes``: the memory the result holds (at most :data:`CACHE_ENTRIES` results and
+    :data:`CACHE_BYTES` bytes are kept, the least recently used dropped first)."""
+    key = content_key(kind, *parts)
+    if key in _CACHE:
+        _CACHE.move_to_end(key)
+        return _CACHE[key][0]
+    value = compute()
+    if nbytes <= CACHE_BYTES:
+        _CACHE[key] = (value, nbytes)
+        while len(_CACHE) > CACHE_ENTRIES or sum(size for _, size in _CACHE.values()) > CACHE_BYTES:
+            _CACHE.popitem(last=False)
+    return value
+
+
+def clear_cache() -> None:
+    """Empties the :func:`per_process` cache."""
+    _CACHE.clear()
 
 
 def operator_matrix(linear_map: Callable[[np.ndarray], np.ndarray], n: int) -> np.ndarray:

@@ -454,6 +454,9 @@ class ConstrainedQP:
       rate: bound on |u⁺(k+1) − u⁺(k)| (actuator units per sample), scalar or (m,); None: off.
       settings: OSQP settings over :data:`OSQP_SETTINGS`.
       free_first: try the unconstrained optimum before OSQP (above).
+      gains: the Riccati gains of ``model`` (a LinearSystem) over N samples with these
+        weights, for the unconstrained optimum (:func:`riccati_gains`; default: computed at
+        the first solve).
 
     After :meth:`solve`, ``info`` is OSQP's record of it (``iter``, ``status``,
     ``status_polish``, ``solve_time``, …), or, where the unconstrained optimum was
@@ -472,6 +475,7 @@ class ConstrainedQP:
         rate=None,
         settings: dict | None = None,
         free_first: bool = True,
+        gains: RiccatiGains | None = None,
     ):
         if isinstance(model, np.ndarray):
             p, m = model.shape[0] // n, model.shape[1] // n
@@ -496,7 +500,9 @@ class ConstrainedQP:
             h = model.T @ qg
             _add_block_diagonal(h, self.r + self.s, n)
             self._h = h
-        self._free = None  # the unconstrained solver: a Cholesky factor or Riccati gains
+        if gains is not None and (self._dense or len(gains.system) != n):
+            raise ValueError(f"ConstrainedQP: gains are for a LinearSystem over the QP's {n} samples")
+        self._free = gains  # the unconstrained solver: a Cholesky factor or Riccati gains
         self._solver = None  # OSQP, set up at the first solve that needs it
         self.info = None
 

@@ -52,6 +52,8 @@ from ilc_mj.control.policies.variants import (
     ModelChoice,
     NormOptimalWeights,
     min_error_step,
+    power_norm,
+    riccati_gains,
 )
 from ilc_mj.env.references import Hold
 from ilc_mj.plants import plant_module
@@ -390,7 +392,8 @@ class ClosedLoopILC(ILCPolicy):
 
 class NormOptimalClosedLoop(ClosedLoopILC):
     """Norm-optimal ILC on the closed loop (:func:`~ilc_mj.control.laws.variants.norm_optimal_update`,
-    Riccati form: the gains computed once, with the model)."""
+    Riccati form: the gains computed once, with the model:
+    :func:`~ilc_mj.control.policies.variants.riccati_gains`)."""
 
     _riccati: variants.RiccatiGains | None = None
 
@@ -398,7 +401,7 @@ class NormOptimalClosedLoop(ClosedLoopILC):
         g = self.gains
         if self._riccati is None:
             start = time.perf_counter()
-            self._riccati = variants.riccati_gains(self.system, self.horizon, g.q, g.r, g.s)
+            self._riccati = riccati_gains(self.system, self.horizon, g.q, g.r, g.s)
             self.setup_seconds.append(time.perf_counter() - start)
         return variants.norm_optimal_update(v, e, self.system, g.q, g.r, g.s, gains=self._riccati)
 
@@ -413,7 +416,7 @@ class InversionClosedLoop(ClosedLoopILC):
         g = self.gains
         if self._riccati is None:
             start = time.perf_counter()
-            self._riccati = variants.riccati_gains(self.system, self.horizon, 1.0, g.eps, 0.0)
+            self._riccati = riccati_gains(self.system, self.horizon, 1.0, g.eps, 0.0)
             self.setup_seconds.append(time.perf_counter() - start)
         return variants.inversion_update(v, e, self.system, g.alpha, g.eps, gains=self._riccati)
 
@@ -428,7 +431,7 @@ class GradientClosedLoop(ClosedLoopILC):
         g = self.gains
         if g.step == "bound":
             if self._norm is None:
-                self._norm = lifted.lifted_norm(self.system, self.horizon, iterations=60, rtol=1e-8)
+                self._norm = power_norm(self.system, self.horizon)
             return variants.gradient_update(v, e, self.system, g.beta * 2.0 / self._norm**2)
         gte = lifted.adjoint(self.system, e)
         base = variants.optimal_step(self.system, gte) if g.step == "optimal" else min_error_step(e, gte)

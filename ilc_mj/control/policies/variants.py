@@ -597,6 +597,40 @@ def min_error_step(e: np.ndarray, gte: np.ndarray) -> float:
     return float(np.sum(e * e)) / den if den > 0.0 else 0.0
 
 
+def power_norm(system: LinearSystem, horizon: int) -> float:
+    """Returns ‖G‖₂ of ``system`` over ``horizon`` samples by power iteration
+    (:func:`~ilc_mj.control.lifted.lifted_norm`, 60 iterations at most, rtol 1e-8); for an
+    LTI system kept per process on its contents (:func:`~ilc_mj.control.lifted.per_process`:
+    the bench's tasks of one plant and horizon share it)."""
+
+    def compute() -> float:
+        return lifted.lifted_norm(system, horizon, iterations=60, rtol=1e-8, seed=0)
+
+    if system.time_varying:
+        return compute()
+    return lifted.per_process("lifted_norm", (system, horizon, 60, 1e-8, 0), compute)
+
+
+def riccati_gains(system: LinearSystem, horizon: int, q, r, s) -> laws.RiccatiGains:
+    """Returns :func:`~ilc_mj.control.laws.variants.riccati_gains` of ``system`` over
+    ``horizon`` samples; for an LTI system kept per process on its contents and the weights
+    (:func:`~ilc_mj.control.lifted.per_process`), its arrays read-only."""
+    if system.time_varying:
+        return laws.riccati_gains(system, horizon, q, r, s)
+
+    def compute() -> laws.RiccatiGains:
+        gains = laws.riccati_gains(system, horizon, q, r, s)
+        weights = {k: np.array(getattr(gains, k)) for k in "qrs"}  # copies: never a caller's array
+        gains = dataclasses.replace(gains, **weights)
+        for x in (gains.q, gains.r, gains.s, gains.k, gains.huu_inv, gains.acl_t):
+            x.setflags(write=False)
+        return gains
+
+    n_x, m, _ = system.shape
+    size = 8 * horizon * (m * n_x + m * m + n_x * n_x)  # k, huu_inv, acl_t
+    return lifted.per_process("riccati_gains", (system, horizon, q, r, s), compute, nbytes=size)
+
+
 class GradientPolicy(ModelBasedPolicy):
     """Gradient ILC (:func:`~ilc_mj.control.laws.variants.gradient_update`), β by
     :class:`GradientGains` ``step``; ``betas`` keeps every β used."""
@@ -609,7 +643,7 @@ class GradientPolicy(ModelBasedPolicy):
     def lifted_norm(self, system: LinearSystem) -> float:
         """Returns ‖G‖₂ of ``system`` over the trial (power iteration), kept per model."""
         if self._norm is None or self._norm[0] is not system:
-            self._norm = (system, lifted.lifted_norm(system, self.horizon, iterations=60, rtol=1e-8))
+            self._norm = (system, power_norm(system, self.horizon))
         return self._norm[1]
 
     def step(self, u, e, system):
@@ -648,10 +682,11 @@ class NormOptimalPolicy(ModelBasedPolicy):
         self._riccati: tuple[LinearSystem, laws.RiccatiGains] | None = None
 
     def riccati(self, system: LinearSystem, q: float, r: float, s: float) -> laws.RiccatiGains:
-        """Returns the Riccati gains of ``system`` over the trial, kept per model."""
+        """Returns the Riccati gains of ``system`` over the trial, kept per model
+        (:func:`riccati_gains`)."""
         if self._riccati is None or self._riccati[0] is not system:
             start = time.perf_counter()
-            self._riccati = (system, laws.riccati_gains(system, self.horizon, q, r, s))
+            self._riccati = (system, riccati_gains(system, self.horizon, q, r, s))
             self.setup_seconds.append(time.perf_counter() - start)
         return self._riccati[1]
 
@@ -695,7 +730,10 @@ class ConstrainedPolicy(NormOptimalPolicy):
         g = self.gains
         if self._qp is None or self._qp[0] is not system:
             start = time.perf_counter()
-            qp = laws.ConstrainedQP(system, self.horizon, g.q, g.r, g.s, self.u_lower, self.u_upper, g.rate)
+            free = self.riccati(system, g.q, g.r, g.s)
+            qp = laws.ConstrainedQP(
+                system, self.horizon, g.q, g.r, g.s, self.u_lower, self.u_upper, g.rate, gains=free
+            )
             self._qp = (system, qp)
             self.setup_seconds.append(time.perf_counter() - start)
         qp = self._qp[1]
