@@ -86,7 +86,7 @@ def test_report_command_rebuilds_report_and_figures(results, tmp_path, capsys):
     assert (copy / "recording.rrd").is_file()
 
 
-def test_report_draws_per_run_figures_of_the_runs_named_or_of_all(results, tmp_path, capsys):
+def test_report_draws_per_run_figures_of_the_runs_named(results, tmp_path, capsys):
     copy = tmp_path / "copy"
     shutil.copytree(results, copy)
     assert main(["report", str(copy), "--run-figures", "--run", "srv02_rigid/sine/pd", "-q"]) == 0
@@ -95,11 +95,9 @@ def test_report_draws_per_run_figures_of_the_runs_named_or_of_all(results, tmp_p
     text = (copy / "report.md").read_text()
     assert "**srv02_rigid/sine · pd**: [tracking](figures/srv02_rigid_sine__pd_tracking.png), " in text
     assert "are not drawn for 2 of these 3 runs" in text  # Table 3.2's others
-    assert main(["report", str(copy), "--run-figures", "-q"]) == 0
-    text = (copy / "report.md").read_text()
-    assert "Per-run figures (" not in text and text.count("**srv02_rigid/sine · ") == 4
     links = [part.split(")")[0] for part in text.split("](")[1:]]
     assert all((copy / link).is_file() for link in links)
+    # (--run-figures of every run: tests/test_report_mutants.py, without drawing)
 
 
 @pytest.mark.parametrize(
