@@ -425,9 +425,9 @@ class ConstrainedQP:
     OSQP called: the QP is set up at the first such solve (OSQP factors its KKT matrix) and
     each later solve only updates the linear term and the bounds. On the catalogue's tasks the
     ±10 V range is never reached, and this costs one Riccati pass against OSQP's 25–1850
-    ADMM iterations (rigid arm, N = 4000: 0.3–1.3 s per update); the result is the
-    norm-optimal update to round-off, where OSQP's (no active set: nothing to polish) is
-    ADMM's, to its tolerances (the catalogue's runs: within 6e-10 relative of it).
+    ADMM iterations (rigid arm, N = 4000: 0.3–1.3 s per update). The result is then the
+    norm-optimal update exact to round-off, where OSQP's was ADMM's to its tolerances (no
+    active set: nothing to polish; on the catalogue's runs within 6e-10 relative of it).
     ``free_first=False`` always calls OSQP. Two sparse formulations (scipy.sparse):
 
     * dense G, condensed: variables Δu (N·m), P = GᵀQG + R + S dense. Memory: P is (N·m)²
