@@ -365,6 +365,7 @@ def test_content_key_is_the_contents_not_the_object():
         ("x", a, (1e-4, 3)),  # grouped differently
     ):
         assert lifted_module.content_key(*other) != key, other
+    assert lifted_module.content_key("ab") != lifted_module.content_key("a", "b")  # parts apart
     s1 = LinearSystem(np.eye(2), np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)))
     s2 = LinearSystem(np.eye(2), np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)))
     assert lifted_module.content_key(s1) == lifted_module.content_key(s2)
@@ -400,9 +401,11 @@ def test_per_process_keeps_results_by_contents_within_its_bounds(monkeypatch):
     assert lifted_module.per_process("a", (), lambda: compute("a2"), nbytes=60) == "a"
     lifted_module.per_process("c", (), lambda: compute("c"), nbytes=1)  # 101: "b" goes
     assert lifted_module.per_process("b", (), lambda: compute("b2"), nbytes=40) == "b2"
+    lifted_module.per_process("all", (), lambda: compute("all"), nbytes=100)  # the budget itself
+    assert lifted_module.per_process("all", (), lambda: compute("all2"), nbytes=100) == "all"
     assert lifted_module.per_process("big", (), lambda: compute("big"), nbytes=101) == "big"
     assert lifted_module.per_process("big", (), lambda: compute("big2"), nbytes=101) == "big2"
-    assert calls[-4:] == ["c", "b2", "big", "big2"]
+    assert calls[-5:] == ["c", "b2", "all", "big", "big2"]
     lifted_module.clear_cache()
     assert lifted_module.per_process("a", (), lambda: compute("a3")) == "a3"
     lifted_module.clear_cache()

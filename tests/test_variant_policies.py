@@ -209,11 +209,21 @@ def test_lti_norm_and_riccati_gains_are_kept_per_process_by_contents(rigid_model
     q = np.array([[1.0]])
     pv.riccati_gains(system, N, q, 1e-4, 0.0)
     assert q.flags.writeable and calls["riccati"] == 3  # the caller's weight is not frozen
+    # gains over N samples hold 8·N·(m·n + m² + n²) bytes (k, H_uu⁻¹, A_clᵀ): kept within the
+    # budget, computed every time above it
+    lifted.clear_cache()
+    monkeypatch.setattr(lifted, "CACHE_BYTES", 8 * N * (2 + 1 + 4))
+    pv.riccati_gains(system, N, 1.0, 1e-4, 0.0), pv.riccati_gains(system, N, 1.0, 1e-4, 0.0)
+    assert calls["riccati"] == 4
+    monkeypatch.setattr(lifted, "CACHE_BYTES", 8 * N * (2 + 1 + 4) - 1)
+    lifted.clear_cache()
+    pv.riccati_gains(system, N, 1.0, 1e-4, 0.0), pv.riccati_gains(system, N, 1.0, 1e-4, 0.0)
+    assert calls["riccati"] == 6
     # an LTV model changes every update: computed each time, never kept
     ltv = system.over(N)
     pv.power_norm(ltv, N), pv.power_norm(ltv, N)
     pv.riccati_gains(ltv, N, 1.0, 1e-4, 0.0), pv.riccati_gains(ltv, N, 1.0, 1e-4, 0.0)
-    assert calls == {"norm": 4, "riccati": 5}
+    assert calls == {"norm": 4, "riccati": 8}
     lifted.clear_cache()
 
 

@@ -322,7 +322,7 @@ def content_key(*parts) -> bytes:
             digest.update(content_key(part.a, part.b, part.c, part.d))
         elif isinstance(part, np.ndarray):
             digest.update(repr((part.dtype.str, part.shape)).encode())
-            digest.update(np.ascontiguousarray(part).tobytes())
+            digest.update(part.tobytes())  # C order whatever the memory layout
         else:
             digest.update(repr(part).encode())
         digest.update(b"\x00")
