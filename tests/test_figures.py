@@ -70,6 +70,18 @@ def test_comparison_convergence_per_controller_log_scale_one_line_per_tolerance(
     np.testing.assert_allclose(e_lines[2].get_xdata(), pd.t)
     assert ax_c.get_ylabel() == "max |e| [deg]" and ax_e.get_ylabel() == "|e(t)| [deg]"
     assert ax_e.get_xlabel() == "time [s]" and ax_c.get_xlabel() == "iteration"
+    # one legend, the top one; the colours say the same below
+    assert ax_e.get_legend() is None and ax_e.get_title() == "each one's last trial, colours as above"
+
+
+def test_comparison_past_the_palette_the_colours_again_dashed():
+    n = len(figs.VARIANT_COLOURS)
+    runs = [_run([1.0, 0.5], controller=f"c{j}") for j in range(n + 2)]
+    ax_c, ax_e = figs.plot_comparison(runs).axes
+    curves = [line for line in ax_c.get_lines() if line.get_marker() == "o"]
+    assert [line.get_linestyle() for line in curves] == ["-"] * n + ["--"] * 2
+    assert [line.get_linestyle() for line in ax_e.get_lines()] == ["-"] * n + ["--"] * 2
+    assert to_hex(curves[n].get_color()) == to_hex(curves[0].get_color())
 
 
 def test_comparison_in_the_task_units_and_with_the_default_title():

@@ -291,6 +291,8 @@ def plot_comparison(runs: Sequence[Run], path: str | Path | None = None, title: 
     units: set[str] = set()
     for j, run in enumerate(runs):
         colour = VARIANT_COLOURS[j % len(VARIANT_COLOURS)]
+        # past the palette's colours, the same colours dashed (dotted: the tolerances)
+        style = ("-", "--", "-.")[j // len(VARIANT_COLOURS) % 3]
         values, unit, tol = convergence_metric(run)
         units.add(unit)
         label = run.controller + (
@@ -302,6 +304,7 @@ def plot_comparison(runs: Sequence[Run], path: str | Path | None = None, title: 
             marker="o",
             ms=3,
             color=colour,
+            ls=style,
             label=label,
         )
         if tol is not None and tol not in tolerances:
@@ -309,7 +312,8 @@ def plot_comparison(runs: Sequence[Run], path: str | Path | None = None, title: 
         if run.iterations:
             scale = 180.0 / np.pi if unit == "deg" else 1.0
             abs_e = np.max(np.abs(run.e[-1]), axis=1) * scale
-            ax_e.plot(run.t, abs_e, lw=0.9, color=colour, label=f"{run.controller}, trial {run.iterations}")
+            last = f"{run.controller}, trial {run.iterations}"
+            ax_e.plot(run.t, abs_e, lw=0.9, color=colour, ls=style, label=last)
     unit = " / ".join(sorted(units))
     for tol, colour in tolerances.items():
         ax_c.axhline(tol, color=colour, ls=":", lw=1.0, label=f"tolerance {tol:.3g} {unit}")
@@ -323,13 +327,15 @@ def plot_comparison(runs: Sequence[Run], path: str | Path | None = None, title: 
     ax_e.yaxis.set_major_locator(MaxNLocator(TICKS, steps=STEPS))
     for ax in (ax_c, ax_e):
         ax.grid(True, which="both", alpha=0.3)
-        if runs:
-            ax.legend(fontsize=7, loc="best")
     ax_c.xaxis.set_major_locator(MaxNLocator(TICKS + 4, integer=True))
     if runs:
         ax_c.set_title(
             title or f"{runs[0].task}: " + ", ".join(r.controller for r in runs), fontsize=9, y=1.0
         )
+        ax_c.legend(fontsize=7, loc="best")
+        # one legend, the top one (same colours below): a "best" legend over the time
+        # series' thousands of points was a third of the figure's drawing time
+        ax_e.set_title("each one's last trial, colours as above", fontsize=8, y=1.0)
     return _finish(fig, path)
 
 
