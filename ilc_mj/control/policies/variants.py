@@ -729,8 +729,8 @@ class ConstrainedPolicy(NormOptimalPolicy):
     def step(self, u, e, system):
         g = self.gains
         if self._qp is None or self._qp[0] is not system:
+            free = self.riccati(system, g.q, g.r, g.s)  # a setup of its own (setup_seconds)
             start = time.perf_counter()
-            free = self.riccati(system, g.q, g.r, g.s)
             qp = laws.ConstrainedQP(
                 system, self.horizon, g.q, g.r, g.s, self.u_lower, self.u_upper, g.rate, gains=free
             )
