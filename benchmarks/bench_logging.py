@@ -3,7 +3,7 @@
     python benchmarks/bench_logging.py [--task srv02_rigid/sine] [--controller pd]
                                        [--iterations K] [--repeat 2]
 
-Three ways to run the same controller (best of ``--repeat`` each). Times are the
+Five ways to run the same controller (best of ``--repeat`` each). Times are the
 process's CPU time (``time.process_time``: every thread, so rerun's own encoder and
 writer threads count) — robust when other work shares the cores — and wall time.
 
@@ -11,7 +11,11 @@ writer threads count) — robust when other work shares the cores — and wall t
 * live:   what ``ilc-mj run --rrd FILE`` does: the scene recorder on every trial, the
           finished run logged into the ``.rrd`` when it closes;
 * bench:  the scene recorder on trials 1, 2 and the last, saving the scene, then logging
-          the finished run from memory into an ``.rrd`` (what ``ilc-mj bench`` does per run);
+          the finished run from memory into an overview ``.rrd`` (its task's tab: what
+          ``ilc-mj bench`` and ``compare`` write per run, ``rrlog.write_overview``);
+* detail: the scene recorder as for bench, then the run's own recording (trials 1, 2
+          and the last: what ``ilc-mj report DIR --run-recordings --run TASK/CONTROLLER``
+          writes on demand, from the saved run and scene); shown, not part of the target;
 * stream: every trial logged as it ends (what ``--spawn`` / ``--connect`` send a viewer),
           into a file here; shown, not part of the target.
 
@@ -60,7 +64,15 @@ def bench(spec, controller: str, iterations: int, tmp: Path) -> None:
     run = run_controller(spec, controller, iterations, env=env)
     scene = env.scene()
     scene.save(tmp / "scene.npz")
-    rrlog.write_recording(tmp / "bench.rrd", [(run, scene)], "bench_logging")
+    rrlog.write_overview(tmp / "bench.rrd", [(run, scene)], "bench_logging")
+
+
+def detail(spec, controller: str, iterations: int, tmp: Path) -> None:
+    """A run's own recording, written from memory here (``report --run-recordings`` reads
+    the saved run and scene instead)."""
+    env = rrlog.SceneRecorder(ilc_mj.make(spec), trials=rrlog.scene_trials(iterations))
+    run = run_controller(spec, controller, iterations, env=env)
+    rrlog.write_recording(tmp / "detail.rrd", [(run, env.scene())], "bench_logging")
 
 
 def timed(fn, *args) -> tuple[float, float]:
@@ -83,7 +95,14 @@ def main(argv: list[str] | None = None) -> int:
     wall: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(args.repeat):  # interleaved, so drift hits every variant alike
-            for name, fn in (("plain", plain), ("live", live), ("bench", bench), ("stream", stream)):
+            variants = (
+                ("plain", plain),
+                ("live", live),
+                ("bench", bench),
+                ("detail", detail),
+                ("stream", stream),
+            )
+            for name, fn in variants:
                 c, w = timed(fn, spec, args.controller, iterations, Path(tmp))
                 cpu[name] = min(cpu.get(name, float("inf")), c)
                 wall[name] = min(wall.get(name, float("inf")), w)

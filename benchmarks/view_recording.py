@@ -1,6 +1,6 @@
 """Opens a rerun recording in rerun's own web viewer, headless, and screenshots chosen tabs.
 
-    python benchmarks/view_recording.py RECORDING.rrd [--tab "srv02_rigid/sine · pd" ...]
+    python benchmarks/view_recording.py RECORDING.rrd [--tab srv02_rigid/sine ...]
                                         [--out DIR] [--size 1600x1000] [--timeout 900]
 
 Serves RECORDING.rrd with the rerun CLI of this environment (``rerun --serve-web``: a
@@ -10,8 +10,10 @@ install it once with ``npm ci --prefix benchmarks/viewer``: it downloads no brow
 waits until the recording has loaded and prints the load time, then saves
 ``DIR/open.png`` (the recording as it opens) and one ``DIR/<tab>.png`` per ``--tab``.
 
-A tab is a run's tab, named as in the viewer (``task · controller``) or by its entity path
-(``/srv02_rigid/sine/pd``). To show it, the script sends the viewer the recording's own
+A tab is a task's tab of a bench's or compare's overview (``srv02_rigid/sine``, under a
+condition set ``"srv02_rigid/sine [noise]"``), or a run's tab of a run's own recording
+(``ilc-mj run --rrd``, ``ilc-mj report DIR --run-recordings --run …``: ``"srv02_rigid/sine
+· pd"``), or its entity path. To show it, the script sends the viewer the recording's own
 blueprint (rebuilt from the recording, :func:`ilc_mj.bench.rrlog.recording_blueprint`) with
 that tab active, through the same gRPC server. Only recordings written by this version of
 ``ilc_mj.bench.rrlog`` can be switched so; any recording can be timed and shot on open.
@@ -73,7 +75,9 @@ def shot_name(tab: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("recording", type=Path)
-    parser.add_argument("--tab", action="append", default=[], help="a run's tab to screenshot (repeat)")
+    parser.add_argument(
+        "--tab", action="append", default=[], help="a task's (or a run's) tab to screenshot (repeat)"
+    )
     parser.add_argument("--out", type=Path, default=Path("results/viewer"), help="screenshot directory")
     parser.add_argument("--size", default="1600x1000", help="browser window, WIDTHxHEIGHT px")
     parser.add_argument("--timeout", type=float, default=900.0, help="seconds to wait for the load")

@@ -3,12 +3,41 @@ blueprint a user can read on opening the recording.
 
 Logging is optional: nothing in control depends on it. A recording is written headless
 to an ``.rrd`` file by default (:class:`Recording` with a path); ``spawn=True`` or
-``connect=ADDR`` stream it to a viewer instead.
+``connect=ADDR`` stream it to a viewer instead. There are two kinds:
+
+* the **overview** of a bench or compare (``recording.rrd``, :func:`write_overview`):
+  one tab per task (a ``task [condition]`` under a condition set is its own), grouped
+  plant > task, each a grid of views shared by the task's controllers;
+* a **run's own recording** (``ilc-mj run --rrd``, :class:`LiveRun`; ``ilc-mj report DIR
+  --run-recordings --run TASK/CONTROLLER``, :func:`write_recording`): one tab, trials 1, 2
+  and the last, the controller's signals, the metrics per iteration. Written on demand,
+  not by the bench: a recording per run cost the bench about 20 CPU s.
 
 Timelines: ``sim_time`` (duration, s from the start of a trial; the blueprint opens on it)
-and ``iteration`` (sequence, trials from 1). Entities of one run, under
-``/<task>/<controller>`` (e.g. ``/srv02_rigid/sine/pd``), ``<u>`` a unit (``deg``, ``m``,
-``V``, ``N``), one view each:
+and, in a run's recording, ``iteration`` (sequence, trials from 1). ``<u>`` is a unit
+(``deg``, ``m``, ``V``, ``N``), one view each.
+
+Entities of the overview, under the task's ``/<plant>/<task>`` (:func:`task_prefix`), each
+one chunk (:class:`TaskLogger`):
+
+``convergence/<u>``                   static 2D plot: every controller's max |e| per
+                                      iteration (the largest over the unit's channels)
+                                      on a log scale, a line and dots in its colour, the
+                                      tolerances dashed, a legend naming the controllers
+``tracking/<u>``                      the last trial's y of each controller (``pd``; ``x
+                                      pd`` when a view holds several channels) and the
+                                      reference (``reference``), dashed black, as columns
+                                      of one entity, their style in the first row
+``error/<u>``, ``input/<u>``          the last trial's e and ± every tolerance; u. A run
+                                      that diverged or ended diverging is hidden there
+                                      (``visible_series``), not left out
+``scene/trials``, ``scene/world``     each controller's last trial, its bodies in its
+                                      colour (the best run opaque, the others
+                                      translucent) and its tip path; the world geoms once
+``info``                              a TextDocument: the controllers' table and the
+                                      command that writes a run's own recording
+
+Entities of a run's recording, under ``/<task>/<controller>`` (:class:`RunLogger`):
 
 ``tracking|error|input/<u>/trials``   the shown trials (1, 2, last) of a finished run as
                                       columns of one entity, named ``trial k`` (``x trial
@@ -31,21 +60,26 @@ and ``iteration`` (sequence, trials from 1). Entities of one run, under
 ``scene/world``                       the world body's geoms (static), every shape type
 ``info``                              a TextDocument: the run's summary
 
-What a web viewer's load time grows with is the number of chunks (about 20 ms each here,
-whatever their size; half of a bench recording's are the blueprint's), so each entity is
-sent as one chunk where it can be: values and style together, shape types side by side.
+What a web viewer's load time grows with is the number of chunks (blueprint chunks
+included: a view is two, a view property or a container one), whatever their size, so
+each entity is sent as one chunk where it can be (values and style together, shape types
+side by side), and the overview's tab is one grid with as few view properties as it can
+do with: a view per controller and run (the old per-run tabs, 7 582 chunks for the 238
+runs of a bench) loaded in minutes, a view per task and unit in seconds
+(``benchmarks/view_recording.py``; README, "Viewing a recording").
 
-Trial colours are the same in plots and scene (:data:`TRIAL_COLOURS`). Series are sent
-with ``send_columns`` (never per step), decimated by an integer stride to about
-``SERIES_RATE_HZ`` (between ``MIN_SAMPLES`` and ``MAX_SAMPLES`` per trial); the saved
-``.npz`` keeps every sample and the metrics come from it. The scene is sampled by
-:class:`SceneRecorder`, an environment wrapper, at ``SCENE_RATE_HZ`` (at most
-``MAX_FRAMES`` per trial) for the trials it keeps (by default 1, 2 and the last); a
-recording keeps at most ``RECORDED_FRAMES`` of them per trial.
+Trial colours are the same in plots and scene (:data:`TRIAL_COLOURS`), and so are a task's
+controller colours (:data:`CONTROLLER_COLOURS`). Series are sent with ``send_columns``
+(never per step), decimated by an integer stride to about ``SERIES_RATE_HZ`` (between
+``MIN_SAMPLES`` and ``MAX_SAMPLES`` per trial); the saved ``.npz`` keeps every sample and
+the metrics come from it. The scene is sampled by :class:`SceneRecorder`, an environment
+wrapper, at ``SCENE_RATE_HZ`` (at most ``MAX_FRAMES`` per trial) for the trials it keeps
+(by default 1, 2 and the last); a recording keeps at most ``RECORDED_FRAMES`` of them per
+trial.
 
-Each run's :class:`RunView` (what its tab shows, its camera) is stored in the recording
-as a property, so :func:`recording_blueprint` rebuilds the layout from the file alone
-(``benchmarks/view_recording.py`` uses it to switch tabs).
+Each tab's :class:`TaskView` (overview) or :class:`RunView` (a run's recording) is stored
+in the recording as a property, so :func:`recording_blueprint` rebuilds the layout from
+the file alone (``benchmarks/view_recording.py`` uses it to switch tabs).
 """
 
 from __future__ import annotations
@@ -600,14 +634,16 @@ class Recording:
     temporary file renamed into place by :meth:`close`), a spawned viewer, or a gRPC
     address. Use as a context manager.
 
-    Closing sends the blueprint of every run logged through a :class:`RunLogger` (from
-    their :class:`RunView`, cameras included); ``blueprint`` is what a viewer shows until
-    then. A file gets only the final blueprint, and gets it *first*, so a viewer opening
-    the file lays out the views before the data arrives (without a blueprint it would run
-    its view heuristics on every entity as it loads: minutes for a bench): ``final=True``
-    says ``blueprint`` is that one (:func:`write_recording` knows every run and scene
-    beforehand), else the data is logged to a scratch file and copied after the blueprint
-    when the recording closes.
+    Closing sends the blueprint of every tab registered with the stream (a run's
+    :class:`RunView`, logged through a :class:`RunLogger`, or an overview's
+    :class:`TaskView`, :func:`write_overview`; cameras included) and stores the tabs as a
+    recording property; ``blueprint`` is what a viewer shows until then. A file gets only
+    the final blueprint, and gets it *first*, so a viewer opening the file lays out the
+    views before the data arrives (without a blueprint it would run its view heuristics
+    on every entity as it loads: minutes for a bench): ``final=True`` says ``blueprint``
+    is that one (:func:`write_recording` and :func:`write_overview` know every run and
+    scene beforehand), else the data is logged to a scratch file and copied after the
+    blueprint when the recording closes.
     """
 
     def __init__(
@@ -1656,6 +1692,9 @@ CONTROLLER_COLOURS = (
     (255, 187, 120),
     (152, 223, 138),
 )
+#: Run statuses whose last trial the overview's time plots hide (its error would set
+#: their scale) and that are never a task's best run.
+UNSTABLE = ("diverged", "diverging")
 OVERVIEW_REFERENCE_COLOUR = (0, 0, 0)
 OVERVIEW_ALPHA = 0.45  # the bodies of every controller but the best one, in the 3D scene
 TASK_PROPERTY = "ilc_mj_tasks"
@@ -1748,7 +1787,7 @@ def _score(run: Run) -> float:
     """How far a run's last trial is from converging (max over channels of max |e| over
     the tolerance; max |e| without one): the lowest is the task's best run. A run that
     diverged or ended diverging is never the best."""
-    if not run.iterations or run.status in ("diverged", "diverging"):
+    if not run.iterations or run.status in UNSTABLE:
         return np.inf
     last = run.max_error[-1]
     value = float(np.max(last / run.tolerance)) if run.tolerance else float(np.max(last))
@@ -1847,7 +1886,7 @@ class TaskLogger:
                     style["names"] += names
                     style["colors"] += colours
                     style["widths"] += [TRIAL_WIDTH] * len(names)
-                    style["visible"] += [run.status not in ("diverged", "diverging")] * len(names)
+                    style["visible"] += [run.status not in UNSTABLE] * len(names)
                     values.append(data[-1][::stride][:, chans] * scale)
                 if kind == "tracking":  # last: drawn over the controllers' lines, dashed
                     style["names"] += ["reference"] if len(chans) == 1 else [f"{o} reference" for o in outs]
@@ -1874,7 +1913,7 @@ class TaskLogger:
                 style["names"] += names
                 style["colors"] += colours
                 style["widths"] += [TRIAL_WIDTH] * len(names)
-                style["visible"] += [run.status not in ("diverged", "diverging")] * len(names)
+                style["visible"] += [run.status not in UNSTABLE] * len(names)
                 values.append(run.u[-1][::stride][:, chans])
             self._send(f"input/{_slug(unit)}", t, values, style)
 
@@ -2016,7 +2055,8 @@ def _tolerances(runs: Sequence[Run], scale: float) -> list[float]:
 
 #: The region a task's convergence plot shows (its own 2D units): the box, the labels left
 #: and below it, the legend right of it.
-CONVERGENCE_FRAME = ((-50.0, -12.0), (PLOT_W + 170.0, PLOT_H + 22.0))
+OVERVIEW_PLOT_H = 280.0  # a task's convergence plot: taller than a run's (a grid cell is)
+CONVERGENCE_FRAME = ((-50.0, -12.0), (PLOT_W + 170.0, OVERVIEW_PLOT_H + 22.0))
 LEGEND_DX = 85.0  # the legend's labels are centred this far right of the box
 
 
@@ -2047,20 +2087,22 @@ def task_convergence_plot(
     def xy(i, v) -> np.ndarray:
         x = np.asarray(i, float) * (PLOT_W / max(k - 1, 1))
         lv = np.log10(np.clip(np.nan_to_num(np.asarray(v, float), nan=10.0**top), 10.0**bot, 10.0**top))
-        return np.stack([x, PLOT_H * (top - lv) / (top - bot)], axis=-1)
+        return np.stack([x, OVERVIEW_PLOT_H * (top - lv) / (top - bot)], axis=-1)
 
     grey, dark = [170, 170, 170, 255], [80, 80, 80, 255]
     decades = np.arange(bot, top + 1)
-    ys = PLOT_H * (top - decades) / (top - bot)
+    ys = OVERVIEW_PLOT_H * (top - decades) / (top - bot)
     strips = [np.array([[0.0, y], [PLOT_W, y]]) for y in ys]
     s_col, s_rad = [dark] * len(ys), [-0.5] * len(ys)
     it = np.arange(k)
-    at = [[-4.0, y] for y in ys] + [[x, PLOT_H + 10.0] for x in xy(it, np.ones(k))[:, 0]]
-    text = [f"{10.0**d:g} {unit}".rstrip() for d in decades]
+    at = [[-4.0, y] for y in ys] + [[x, OVERVIEW_PLOT_H + 10.0] for x in xy(it, np.ones(k))[:, 0]]
+    # every other decade named when there are many (the labels keep their pixel size)
+    step = 1 if len(decades) <= 6 else 2
+    text = [f"{10.0**d:g} {unit}".rstrip() if (top - d) % step == 0 else "" for d in decades]
     text += [str(i + 1) if k <= 15 or i % 5 == 4 or i == 0 else "" for i in it]
     l_col = [grey] * len(at)
     rows = len(runs) + len(tols)
-    row = min(PLOT_H / 5, (PLOT_H + 10.0) / max(rows - 1, 1))
+    row = min(OVERVIEW_PLOT_H / 5, (OVERVIEW_PLOT_H + 10.0) / max(rows - 1, 1))
     legend_x = PLOT_W + LEGEND_DX  # a label is centred on its point
     dot = np.array([[-DOT_W / 2, 0.0], [DOT_W / 2, 0.0]])
     dots, d_col = [], []
@@ -2154,7 +2196,7 @@ def task_summary_markdown(
                 else [f"{mx[0].max():.4g} {u}", f"{mx[-1].max():.4g} {u} ({r.iterations})"]
             )
         lines.append("| " + " | ".join(row) + " |")
-    hidden = [r for r in runs if r.status in ("diverged", "diverging")]
+    hidden = [r for r in runs if r.status in UNSTABLE]
     if hidden:
         which = ", ".join(f"{r.controller} ({r.status})" for r in hidden)
         lines += [
