@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import gc
 import json
 import logging
 import multiprocessing
@@ -72,6 +73,9 @@ def _init_worker(progress=None) -> None:
     logging.getLogger("absl").setLevel(logging.ERROR)
     global _PROGRESS
     _PROGRESS = progress
+    # The modules imported so far (~150,000 objects) live as long as the worker: left out of
+    # the cyclic collector's passes, which the jobs' many small lists trigger (~4 % of a job)
+    gc.freeze()
 
 
 def run_job(

@@ -53,6 +53,7 @@ checked for non-finite or runaway values after the trial.
 from __future__ import annotations
 
 import gc
+from operator import sub
 
 import mujoco
 import numpy as np
@@ -264,10 +265,17 @@ class FastTrials:
     def _lean_trial(self, watching) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         m, d, n, n_sub = self._model, self._data, self._n, self._n_sub
         step, step1, step2 = mujoco.mj_step, mujoco.mj_step1, mujoco.mj_step2
-        sensordata, ctrl, xfrc = d.sensordata, d.ctrl, d.xfrc_applied
+        # ctrl and xfrc_applied written a float at a time through memoryviews of MjData's
+        # buffers: the same doubles numpy's slice assignment writes, in a third of its time
+        sensordata, ctrl, xfrc = (
+            d.sensordata,
+            memoryview(d.ctrl),
+            memoryview(d.xfrc_applied).cast("B").cast("d"),
+        )
         read, quantise, act = self._read, self._quantise, self._policy.step_arrays
         yd_rows, rate_rows, accel_rows = self._ref_rows
-        adds, forces = self._adds, self._forces
+        adds = self._adds
+        forces = tuple((6 * body, table) for body, table in self._forces)  # xfrc_applied's flat offsets
         dz, channels = self._dz_spec, self._dz_channels
         shaped = dz is not None or bool(adds)
         single = self._y_d.shape[1] == 1
@@ -298,8 +306,8 @@ class FastTrials:
                 if single:  # e = y_d − y, ė = ẏ_d − ẏ (ilc_mj.env.tracking's convention)
                     e, e_dot = [y_d[0] - seen[0]], [yd_dot[0] - seen_rate[0]]
                 else:
-                    e = [a - b for a, b in zip(y_d, seen, strict=False)]
-                    e_dot = [a - b for a, b in zip(yd_dot, seen_rate, strict=False)]
+                    e = list(map(sub, y_d, seen))
+                    e_dot = list(map(sub, yd_dot, seen_rate))
                 t = d.time
                 u = act(k, t, e, e_dot, yd_dot, accel_rows[k], extra)
                 if shaped:  # a copy: u is the policy's record of its action
@@ -312,9 +320,10 @@ class FastTrials:
                 if one_actuator:
                     ctrl[0] = u[0]
                 else:
-                    ctrl[:] = u
-                for body, table in forces:
-                    xfrc[body, :3] = table[k]
+                    for i, v in enumerate(u):
+                        ctrl[i] = v
+                for at, table in forces:  # the force (N) on the body, its torque stays 0
+                    xfrc[at], xfrc[at + 1], xfrc[at + 2] = table[k]
                 step2(m, d)
                 if n_sub > 1:
                     step(m, d, n_sub - 1)

@@ -8,6 +8,8 @@ Arrays are (time, channel) for one trial: N samples t_0 … t_{N−1} (see
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -112,9 +114,27 @@ def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, dt: float, order: int = 
     wn = min(cutoff_hz * 2.0 * dt, 0.99)
     padlen = min(3 * (order + 1), x.shape[0] - 1)  # = 3·max(len(a), len(b)), scipy's rule
     if order <= 2:
-        b, a = signal.butter(order, wn)
+        b, a = butterworth(order, wn)
         return signal.filtfilt(b, a, x, axis=0, padtype="odd", padlen=padlen)
     # Above 2nd order the (b, a) polynomial form loses digits at low normalised cutoffs
     # (order 4 at 1 Hz / 500 Hz: 5e-8 relative, order 6: 2e-4): second-order sections.
-    sos = signal.butter(order, wn, output="sos")
+    # (a copy: scipy's sosfilt takes only a writable array, though it does not write it)
+    sos = np.array(butterworth(order, wn, sos=True))
     return signal.sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)
+
+
+@functools.lru_cache(maxsize=64)
+def butterworth(order: int, wn: float, sos: bool = False):
+    """Returns scipy's digital Butterworth low-pass of ``order`` at ``wn`` (the cut-off over
+    the Nyquist frequency): (b, a), or its second-order sections (``sos``), as read-only
+    arrays. Designed once per (order, wn, form) in a process: the same arrays each call,
+    where designing them again took half of a filter's time on a 2000-sample trial."""
+    from scipy import signal
+
+    if sos:
+        coefficients = (signal.butter(order, wn, output="sos"),)
+    else:
+        coefficients = signal.butter(order, wn)
+    for c in coefficients:
+        c.setflags(write=False)
+    return coefficients[0] if sos else coefficients

@@ -121,11 +121,11 @@ class ILCPolicy:
             u = list(map(min, map(max, map(float, action), self._lo), self._hi))
         if k == 0:
             self._start_record(u, e, signals)
-        self._u_rows[k] = u
-        self._e_rows[k] = e
-        self._e_dot_rows[k] = e_dot
+        self._rec_u[k] = u
+        self._rec_e[k] = e
+        self._rec_e_dot[k] = e_dot
         if signals:
-            for column, value in zip(self._signal_rows, signals, strict=False):  # lengths checked at k = 0
+            for column, value in zip(self._rec_signals, signals, strict=False):  # lengths checked at k = 0
                 column[k] = value
         self._record = None
         self._pending = True
@@ -149,13 +149,13 @@ class ILCPolicy:
             *([0.0 if np.ndim(v) == 0 else [0.0] * len(v)] * n for v in signals),
         )
         # the same lists by name: step_arrays writes one row of each per sample
-        self._u_rows, self._e_rows, self._e_dot_rows = self._rows[:3]
-        self._signal_rows = self._rows[3:]
+        self._rec_u, self._rec_e, self._rec_e_dot = self._rows[:3]
+        self._rec_signals = self._rows[3:]
         self._record = None
 
     def _clear_rows(self) -> None:
-        self._u_rows = self._e_rows = self._e_dot_rows = None
-        self._signal_rows: tuple[list, ...] = ()
+        self._rec_u = self._rec_e = self._rec_e_dot = None
+        self._rec_signals: tuple[list, ...] = ()
 
     def planned_input(self) -> np.ndarray | None:
         """Returns the whole trial's input (N, n_actions), clipped as :meth:`step_arrays`
