@@ -419,7 +419,8 @@ def test_tabs_group_a_task_s_controllers_and_name_what_the_strip_does_not_say():
 @pytest.fixture(scope="module")
 def overview(logged, tmp_path_factory):
     """An overview of two tasks: the rigid arm's sine with adaptive (the ``logged`` run), pd
-    (its own tolerance) and a copy of pd that ended diverging (``p``), and the drone run."""
+    (its own tolerance) and a copy of pd that ended diverging (``p``), and the drone run
+    (no scene); (path, runs, the arm's scene geometry)."""
     _, run, env, drone = logged
     spec = ilc_mj.load_task(TASK, horizon_steps=rrlog.MIN_SAMPLES)
     penv = rrlog.SceneRecorder(ilc_mj.make(spec), trials=rrlog.scene_trials(3))
@@ -429,7 +430,7 @@ def overview(logged, tmp_path_factory):
     path = tmp_path_factory.mktemp("overview") / "recording.rrd"
     names = ["srv02_rigid/sine/pd", "srv02_rigid/sine/adaptive", "srv02_rigid/sine/p", "qdrone/xyz/ilc"]
     rrlog.write_overview(path, runs, "test", directory="results/x", names=names)
-    return path, [r for r, _ in runs]
+    return path, [r for r, _ in runs], penv.geometry
 
 
 def _task_views(path, task):
@@ -439,7 +440,7 @@ def _task_views(path, task):
 
 
 def test_overview_has_one_tab_per_task_grouped_by_plant(overview):
-    path, runs = overview
+    path, runs, _ = overview
     _, containers, panel = _blueprint(path)
     assert panel["TimePanelBlueprint:timeline"] == "sim_time"
     tabs = [c for c in containers.values() if c.get("ContainerBlueprint:container_kind") == 1]
@@ -461,7 +462,7 @@ def test_every_run_has_its_convergence_line_in_its_task_s_view_on_open(overview)
     """Each run's max |e| per iteration (the largest over the unit's channels) is a line of
     static data in its task's convergence view, in its controller's colour, on a log
     scale: the plot's y is one affine function of log10 max |e| for every run."""
-    path, runs = overview
+    path, runs, _ = overview
     entities = rrlog.recording_contents(path)["entities"]
     static = {c.entity_path for c in _chunks(path) if c.is_static}
     for task, task_runs, unit in (("srv02_rigid/sine", runs[:3], "deg"), ("qdrone/xyz", runs[3:], "m")):
@@ -495,7 +496,7 @@ def test_every_run_has_its_convergence_line_in_its_task_s_view_on_open(overview)
 
 
 def test_overview_series_names_are_unique_per_view_and_name_the_controllers(overview):
-    path, runs = overview
+    path, runs, _ = overview
     entities = rrlog.recording_contents(path)["entities"]
     names = _static_names(path)
     plots = [v for task in ("srv02_rigid/sine", "qdrone/xyz") for v in _task_views(path, task)]
@@ -529,7 +530,7 @@ def test_overview_series_names_are_unique_per_view_and_name_the_controllers(over
 
 
 def test_overview_plots_each_controller_s_last_trial_and_hides_a_diverging_one(overview):
-    path, runs = overview
+    path, runs, _ = overview
     pd, adaptive, p, _ = runs
     chunk = _chunks(path, "/srv02_rigid/sine/error/deg")[0]
     values = np.array(chunk.to_record_batch().column("Scalars:scalars").to_pylist())
@@ -550,7 +551,7 @@ def test_overview_plots_each_controller_s_last_trial_and_hides_a_diverging_one(o
 
 
 def test_overview_time_axes_span_each_task_s_horizon(overview):
-    path, runs = overview
+    path, runs, _ = overview
     entities = rrlog.recording_contents(path)["entities"]
     horizons = set()
     for task, r in (("srv02_rigid/sine", runs[0]), ("qdrone/xyz", runs[3])):
@@ -572,23 +573,35 @@ def test_overview_time_axes_span_each_task_s_horizon(overview):
 
 
 def test_overview_scene_shows_each_controller_s_last_trial_in_its_colour(overview):
-    path, runs = overview
-    colours = [int(v) for v in _scene_colours(path, "/srv02_rigid/sine/scene/trials")]
-    n = len(colours) // 3  # pd, adaptive, p side by side
-    rgb = [{c >> 8 for c in colours[i * n : (i + 1) * n]} for i in range(3)]
+    """One chunk: every frame's poses, the style (sizes, colours, tip paths) in its first
+    row; each controller's bodies in its colour (the best opaque), the world's after them
+    in their own."""
+    path, runs, g = overview
+    chunks = _chunks(path, "/srv02_rigid/sine/scene/trials")
+    assert len(chunks) == 1 and not chunks[0].is_static
+    assert not _chunks(path, "/srv02_rigid/sine/scene/world"), "the world geoms are in the one entity"
+    colours = [int(v) for v in _style(path, "/srv02_rigid/sine/scene/trials", "Boxes3D:colors")]
+    moving = len(rrlog._moving_geoms(g)["boxes"])
+    world = [j for j in np.flatnonzero(g.geom_body == 0) if rrlog._kind(g.geom_type[j]) == "boxes"]
+    assert len(colours) == 3 * moving + len(world)  # pd, adaptive, p side by side, then the world
+    rgb = [{c >> 8 for c in colours[i * moving : (i + 1) * moving]} for i in range(3)]
     assert rgb == [{int.from_bytes(bytes(rrlog.controller_colour(i)), "big")} for i in range(3)]
-    alpha = [{c & 0xFF for c in colours[i * n : (i + 1) * n]} for i in range(3)]
+    alpha = [{c & 0xFF for c in colours[i * moving : (i + 1) * moving]} for i in range(3)]
     best = 1 if rrlog._score(runs[1]) < rrlog._score(runs[0]) else 0
-    assert alpha[best] == {255} and all(
-        alpha[i] == {round(255 * rrlog.OVERVIEW_ALPHA)} for i in (0, 1, 2) if i != best
-    )
+    assert alpha[best] == {255}
+    assert all(alpha[i] == {round(255 * rrlog.OVERVIEW_ALPHA)} for i in (0, 1, 2) if i != best)
+    frames = chunks[0].num_rows
+    assert _style(path, "/srv02_rigid/sine/scene/trials", "LineStrips3D:strips") is not None
+    batch = chunks[0].to_record_batch()
+    centers = [c for c in batch.column("Boxes3D:centers").to_pylist() if c is not None]
+    assert len(centers) == frames and all(len(c) == len(colours) for c in centers)
     views = rrlog.recording_views(path)
     assert views[0].scene == ("pd", "adaptive", "p") and views[0].eye is not None
     assert views[1].scene == () and not [v for v in _task_views(path, "qdrone/xyz") if v["class"] == "3D"]
 
 
 def test_overview_summary_tables_the_controllers_and_names_the_run_command(overview):
-    path, runs = overview
+    path, runs, _ = overview
     chunk = _chunks(path, "/srv02_rigid/sine/info")[0]
     text = chunk.to_record_batch().column("TextDocument:text").to_pylist()[-1][0]
     for r in runs[:3]:

@@ -31,9 +31,11 @@ one chunk (:class:`TaskLogger`):
 ``error/<u>``, ``input/<u>``          the last trial's e and ± every tolerance; u. A run
                                       that diverged or ended diverging is hidden there
                                       (``visible_series``), not left out
-``scene/trials``, ``scene/world``     each controller's last trial, its bodies in its
+``scene/trials``                      each controller's last trial, its bodies in its
                                       colour (the best run opaque, the others
-                                      translucent) and its tip path; the world geoms once
+                                      translucent) and its tip path, and the world geoms
+                                      in their own: one temporal chunk, the style in its
+                                      first row
 ``info``                              a TextDocument: the controllers' table and the
                                       command that writes a run's own recording
 
@@ -1823,7 +1825,7 @@ class TaskLogger:
     controller's y), ``T/error/<u>`` (each controller's e and ± every tolerance),
     ``T/input/<u>`` (each controller's u), all of the last trial on ``sim_time``;
     ``T/scene/trials`` (each controller's last trial, its bodies in its colour: the best
-    run's opaque, the others translucent) and ``T/scene/world``; ``T/info``.
+    run's opaque, the others translucent; and the world's geoms); ``T/info``.
     """
 
     def __init__(self, task: str, runs: Sequence[tuple[Run, Scene | None]]):
@@ -1958,55 +1960,67 @@ class TaskLogger:
         return runs, Scene(self.scenes[runs[0].controller].geometry, subs)
 
     def log_scene(self) -> None:
-        """Every scene run's last trial in one entity ``scene/trials`` (its poses in one
-        temporal chunk, sizes, colours and tip paths in one static chunk) and the world
-        geoms once."""
+        """Every scene run's last trial and the world geoms in one entity and one chunk,
+        ``scene/trials``: each frame's poses (every shape type side by side: each run's
+        moving geoms, then the world's, which do not move), the sizes, colours and tip
+        paths in the first row only (the viewer carries them forward, as a series' style:
+        :class:`FirstRow`), so a tab's scene costs one chunk, not three."""
         runs, scene = self.scene
         if scene is None:
             return
         g = scene.geometry
-        _log_world(self.stream, f"{self.prefix}/scene/world", g)
         subs = scene.trials
         t = subs[0].t
         frames = t.shape[0]
         best = self.best()
+        moving = _moving_geoms(g)
+        world: dict[str, list[int]] = {k: [] for k in moving}
+        for j in np.flatnonzero(g.geom_body == 0):
+            world[_kind(g.geom_type[j])].append(int(j))
+        still = TrialPoses(
+            np.zeros(frames),
+            np.zeros((frames, len(g.bodies), 3)),
+            np.tile([1.0, 0, 0, 0], (frames, len(g.bodies), 1)),
+        )
         columns: list[Any] = []
-        shapes: list[Any] = []
-        for kind, geoms in _moving_geoms(g).items():
-            if not geoms:
+        for kind in moving:
+            mv, wd = moving[kind], world[kind]
+            if not mv and not wd:
                 continue
-            cols = [_pose_arrays(g, subs[i], kind, geoms) for i in range(len(runs))]
+            cols = [_pose_arrays(g, subs[i], kind, mv) for i in range(len(runs))] if mv else []
+            if wd:
+                cols.append(_pose_arrays(g, still, kind, wd))
             pos = np.concatenate([c[0] for c in cols], axis=1).reshape(-1, 3)  # frame-major
             quat = np.concatenate([c[1] for c in cols], axis=1).reshape(-1, 4)
             key = "translations" if kind == "capsules" else "centers"
-            n = len(geoms) * len(runs)
+            n = len(mv) * len(runs) + len(wd)
             columns += _shape_cls(kind).columns(**{key: pos, "quaternions": quat}).partition([n] * frames)
             colours = []
-            for r in runs:
+            for r in runs if mv else ():
                 alpha = 1.0 if r.controller == best else OVERVIEW_ALPHA
-                colours += [_rgba(self.colours[r.controller], alpha)] * len(geoms)
-            sizes = _size_columns(g, kind, geoms)
-            tiled = {
-                k: v if isinstance(v, str) else np.concatenate([np.asarray(v)] * len(runs))
-                for k, v in sizes.items()
+                colours += [_rgba(self.colours[r.controller], alpha)] * len(mv)
+            colours += [_rgba(np.round(g.geom_rgba[j, :3] * 255), float(g.geom_rgba[j, 3])) for j in wd]
+            parts = ([_size_columns(g, kind, mv)] * len(runs) if mv else []) + (
+                [_size_columns(g, kind, wd)] if wd else []
+            )
+            sizes = {
+                k: v if isinstance(v, str) else np.concatenate([np.asarray(p[k]) for p in parts])
+                for k, v in parts[0].items()
             }
-            shapes.append(_shape_cls(kind).from_fields(**tiled, colors=colours))
+            columns += first_row(_shape_cls(kind).columns(**sizes, colors=colours), frames)
+        paths = [(r.controller, _tip_path(g, subs[i])) for i, r in enumerate(runs)]
+        paths = [(c, p) for c, p in paths if p is not None]
+        if paths:
+            strips = rr.LineStrips3D.columns(
+                strips=[p for _, p in paths], colors=[_rgba(self.colours[c]) for c, _ in paths], radii=[-1.5]
+            )
+            columns += first_row(strips, frames)
         if columns:
             self.stream.send_columns(
                 f"{self.prefix}/scene/trials",
                 indexes=[rr.TimeColumn("sim_time", duration=t)],
                 columns=columns,
             )
-        paths = [(r.controller, _tip_path(g, subs[i])) for i, r in enumerate(runs)]
-        paths = [(c, p) for c, p in paths if p is not None]
-        if paths:
-            shapes.append(
-                rr.LineStrips3D(
-                    [p for _, p in paths], colors=[_rgba(self.colours[c]) for c, _ in paths], radii=[-1.5]
-                )
-            )
-        if shapes:
-            self.stream.log(f"{self.prefix}/scene/trials", *shapes, static=True)
 
     def log_info(self, directory: str | Path | None, names: dict[str, str] | None = None) -> None:
         """The task's summary (:func:`task_summary_markdown`), a TextDocument ``T/info``."""
