@@ -1131,8 +1131,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_rep.add_argument(
         "--run-recordings",
         action="store_true",
-        help="write the own rerun recording of each run --run names (trials 1, 2 and the last, "
-        "signals, metrics per iteration) to RESULTS_DIR/recordings/<stem>.rrd; the report stays as it is",
+        help="write the own rerun recording of each run --run names (trials 1, 2 and the last, signals, "
+        "metrics per iteration) to RESULTS_DIR/recordings/<stem>.rrd (alone: nothing else is rewritten)",
     )
     p_rep.add_argument(
         "--run",
