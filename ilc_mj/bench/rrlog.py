@@ -1638,9 +1638,11 @@ class LiveRun:
         if self.recording is None:  # deferred: the finished run, as a bench writes it
             if run is None or not keep:
                 return None
-            scene = self.env.scene()
+            # the poses of the shown trials only: the others' are never worked out
+            # (mj_kinematics of each sampled state: most of what a file's logging cost)
             shown = scene_trials(run.iterations)
-            kept = Scene(scene.geometry, {i: p for i, p in scene.trials.items() if i in shown})
+            poses = {i: self.env.poses(i) for i in shown}
+            kept = Scene(self.env.geometry, {i: p for i, p in poses.items() if p is not None})
             sink = self.sink
             return write_recording(
                 sink["path"], [(run, kept)], self.recording_id, spawn=sink["spawn"], connect=sink["connect"]
