@@ -24,7 +24,10 @@ fast path's rollout for its per-step loop (2.5× slower on a feed-forward law), 
 path logged every trial (a few ms each, against a 20 ms trial). Now the recorder takes the
 rollout's states (``SceneRecorder.after_rollout``) and a file gets the run once, at close.
 
-Target (the issue): ratio ≤ 1.10 (live and bench).
+Target (the issue): ratio ≤ 1.10 (live and bench). Since the runs got faster (the rigid
+arm's PD run, 12 trials: 0.18 CPU s, load 4-7), what is left is about 20 ms per recording
+written (rerun's stream, encoder and file): live 1.15 (1.28 while it worked out every
+trial's poses at close, not the shown ones'), bench 1.12, detail 1.11, same session.
 """
 
 from __future__ import annotations
