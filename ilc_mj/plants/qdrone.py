@@ -8,6 +8,7 @@ four rotor thrusts (N, 0 … 5.5, each through a 40 ms first-order lag).
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 
 import mujoco
@@ -38,7 +39,11 @@ def euler_zyx(quat) -> np.ndarray:
 
 def euler_zyx_list(quat) -> list[float]:
     """Returns :func:`euler_zyx` as a list of floats (the per-step form)."""
-    w, x, y, z = map(float, quat)  # scalar math: this runs every step
+    return _euler_zyx(*map(float, quat))
+
+
+def _euler_zyx(w: float, x: float, y: float, z: float) -> list[float]:
+    """:func:`euler_zyx_list` of the quaternion's four floats (scalar math: this runs every step)."""
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = math.asin(min(1.0, max(-1.0, 2 * (w * y - z * x))))
     yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
@@ -52,8 +57,11 @@ def euler_rates(euler, gyro) -> np.ndarray:
 
 def euler_rates_list(euler, gyro) -> list[float]:
     """Returns :func:`euler_rates` as a list of floats (the per-step form)."""
-    roll, pitch = float(euler[0]), float(euler[1])
-    p, q, r = map(float, gyro)
+    return _euler_rates(float(euler[0]), float(euler[1]), *map(float, gyro))
+
+
+def _euler_rates(roll: float, pitch: float, p: float, q: float, r: float) -> list[float]:
+    """:func:`euler_rates_list` of roll, pitch (rad) and the body rates p, q, r (rad/s)."""
     sr, cr, cp = math.sin(roll), math.cos(roll), math.cos(pitch)
     lateral = q * sr + r * cr
     return [p + lateral * math.tan(pitch), q * cr - r * sr, lateral / cp]
@@ -125,14 +133,17 @@ class Physics(TrackingPhysics):
             for n in ("qdrone_position", "qdrone_velocity", "imu_orientation", "imu_gyro")
         )
         pick = tuple(kinds.index(n) for n in names)
+        if len(pick) > 1:
+            select = operator.itemgetter(*pick)
+        else:  # itemgetter of one index gives the item, of none fails: a tuple either way
+            select = (lambda values: ()) if not pick else (lambda values, i=pick[0]: (values[i],))
 
         def read(s: list[float]):
-            angles = euler_zyx_list(s[quat : quat + 4])
+            angles = _euler_zyx(s[quat], s[quat + 1], s[quat + 2], s[quat + 3])
             body = s[gyro : gyro + 3]
-            rates = euler_rates_list(angles, body)
+            rates = _euler_rates(angles[0], angles[1], *body)
             p, v = s[pos : pos + 3], s[vel : vel + 3]
-            values = (p, v, angles, rates, body)
-            return p + angles[2:], v + rates[2:], tuple(values[i] for i in pick)
+            return p + angles[2:], v + rates[2:], select((p, v, angles, rates, body))
 
         return read
 

@@ -206,18 +206,24 @@ class _SlidingILC:
         self._rows()
 
     def _rows(self) -> None:
-        self._h_rows = self.h.tolist()
-        self._theta_rows = self.theta.tolist()
+        # H and Θ̂ read a sample at a time as floats from flat views of the arrays (the same
+        # doubles as tolist's, without building N lists every trial)
+        self.h, self.theta = np.ascontiguousarray(self.h), np.ascontiguousarray(self.theta)
+        self._h_flat = memoryview(self.h).cast("B").cast("d")
+        self._theta_flat = memoryview(self.theta).cast("B").cast("d")
         # s and Y are written at every sample of the trial: rows of zeros shared until then
-        zero = [0.0] * self.s.shape[1]
-        self._s_rows = [zero] * len(self._h_rows)
-        self._y_rows = [zero] * len(self._h_rows)
+        n, width = self.s.shape
+        zero = [0.0] * width
+        self._width = width
+        self._s_rows = [zero] * n
+        self._y_rows = [zero] * n
 
     def control(self, k: int, s: list[float], y: list[float]) -> list[float]:
         """Returns u = Θ̂(k)·Y + β·(L + Γ·Y²)·s + H(k) per channel; records s and Y."""
         self._s_rows[k] = s
         self._y_rows[k] = y
-        h, th = self._h_rows[k], self._theta_rows[k]
+        i = self._width * k
+        h, th = self._h_flat[i : i + self._width], self._theta_flat[i : i + self._width]
         if self._param:
             return [
                 t * y_c + (bl + bg * y_c * y_c) * s_c + h_c
