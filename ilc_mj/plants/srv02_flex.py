@@ -79,6 +79,9 @@ class Physics(TrackingPhysics):
         (out,), (rate,) = self.sensor_index(self.OUTPUT_SENSORS), self.sensor_index(self.RATE_SENSORS)
         out, rate = int(out), int(rate)
         picks = tuple(self._tip_address(n) for n in names)
+        if len(picks) == 2:  # the flexible laws' (p, ṗ): no generator at every control step
+            p, p_dot = picks
+            return lambda s: ([s[out]], [s[rate]], ([s[p]], [s[p_dot]]))
         return lambda s: ([s[out]], [s[rate]], tuple([s[a]] for a in picks))
 
     def flex_angles(self) -> np.ndarray:

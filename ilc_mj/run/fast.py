@@ -278,6 +278,7 @@ class FastTrials:
         forces = tuple((6 * body, table) for body, table in self._forces)  # xfrc_applied's flat offsets
         dz, channels = self._dz_spec, self._dz_channels
         shaped = dz is not None or bool(adds)
+        b_r, b_l, m_r, m_l = (dz.b_r, dz.b_l, dz.m_r, dz.m_l) if dz is not None else (0.0, 0.0, 1.0, 1.0)
         single = self._y_d.shape[1] == 1
         noise, noise_rate = (None if a is None else a[:n].tolist() for a in self._noise)
         one_actuator = m.nu == 1
@@ -313,7 +314,7 @@ class FastTrials:
                 if shaped:  # a copy: u is the policy's record of its action
                     u = u.copy()
                     for c in channels:
-                        u[c] = deadzone(u[c], dz.b_r, dz.b_l, dz.m_r, dz.m_l)
+                        u[c] = deadzone(u[c], b_r, b_l, m_r, m_l)
                     for a, tables in adds:
                         for table in tables:
                             u[a] = u[a] + table[k]
