@@ -224,6 +224,17 @@ class _SlidingILC:
         self._y_rows[k] = y
         i = self._width * k
         h, th = self._h_flat[i : i + self._width], self._theta_flat[i : i + self._width]
+        if self._width == 3:  # both loops' three channels, unrolled: the same operations, in order
+            (h0, h1, h2), (t0, t1, t2), (y0, y1, y2), (s0, s1, s2) = h, th, y, s
+            l0, l1, l2 = self._bl
+            if self._param:
+                g0, g1, g2 = self._bg
+                return [
+                    t0 * y0 + (l0 + g0 * y0 * y0) * s0 + h0,
+                    t1 * y1 + (l1 + g1 * y1 * y1) * s1 + h1,
+                    t2 * y2 + (l2 + g2 * y2 * y2) * s2 + h2,
+                ]
+            return [t0 * y0 + l0 * s0 + h0, t1 * y1 + l1 * s1 + h1, t2 * y2 + l2 * s2 + h2]
         if self._param:
             return [
                 t * y_c + (bl + bg * y_c * y_c) * s_c + h_c
