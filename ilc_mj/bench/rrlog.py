@@ -67,8 +67,8 @@ included: a view is two, a view property or a container one), whatever their siz
 each entity is sent as one chunk where it can be (values and style together, shape types
 side by side), and the overview's tab is one grid with as few view properties as it can
 do with: a view per controller and run (the old per-run tabs, 7 582 chunks for the 238
-runs of a bench) loaded in minutes, a view per task and unit in seconds
-(``benchmarks/view_recording.py``; README, "Viewing a recording").
+runs of a bench) loaded in 4 minutes here at load 5–7, a view per task and unit (948
+chunks) in 43–55 s (``benchmarks/view_recording.py``; README, "Viewing a recording").
 
 Trial colours are the same in plots and scene (:data:`TRIAL_COLOURS`), and so are a task's
 controller colours (:data:`CONTROLLER_COLOURS`). Series are sent with ``send_columns``
