@@ -58,3 +58,24 @@ def test_converged_at_requires_staying_converged():
     assert metrics.converged_at(e[:3], 1.0) is None
     assert metrics.converged_at(np.array([[0.1], [0.1]]), 1.0) == 1
     assert metrics.converged_at(np.array([[0.1, 2.0]]), 1.0) is None  # every channel
+
+
+@pytest.mark.parametrize("order", [1, 2, 4])
+def test_zero_phase_lowpass_designs_its_filter_once_and_filters_as_scipy(order):
+    """The Butterworth design is kept per (order, wn) (read-only arrays, the same each call)
+    and the filtered signal is scipy's filtfilt / sosfiltfilt of a fresh design, bitwise."""
+    from scipy import signal
+
+    x = np.random.default_rng(3).normal(size=(300, 2))
+    wn = 2.0 * 2.0 * 0.002
+    fresh = signal.butter(order, wn, output="sos" if order > 2 else "ba")
+    if order > 2:
+        want = signal.sosfiltfilt(fresh, x, axis=0, padtype="odd", padlen=3 * (order + 1))
+    else:
+        want = signal.filtfilt(*fresh, x, axis=0, padtype="odd", padlen=3 * (order + 1))
+    for _ in range(2):  # the second call takes the kept design
+        assert np.array_equal(laws.zero_phase_lowpass(x, 2.0, 0.002, order), want)
+    kept = laws.butterworth(order, wn, sos=order > 2)
+    assert kept is laws.butterworth(order, wn, sos=order > 2)
+    for a, b in zip(kept if order <= 2 else (kept,), fresh if order <= 2 else (fresh,), strict=True):
+        assert not a.flags.writeable and np.array_equal(a, b)

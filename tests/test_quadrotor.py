@@ -15,8 +15,8 @@ from conftest import run_group
 from ilc_mj.config import load_task, task_names
 from ilc_mj.control.laws import classic as laws
 from ilc_mj.control.laws.hierarchical import sliding_ilc_update
-from ilc_mj.control.policies.quadrotor import nominal_airframe
-from ilc_mj.plants.qdrone import allocation_matrix, build_model, mix
+from ilc_mj.control.policies.quadrotor import _SlidingILC, nominal_airframe
+from ilc_mj.plants.qdrone import allocation_matrix, build_model, mix, mix_list
 from ilc_mj.run.runner import run_controller
 
 SPIN = {1: "CW", 2: "CCW", 3: "CCW", 4: "CW"}  # models/README.md
@@ -83,6 +83,74 @@ def test_mix_gives_up_yaw_first_at_saturation(allocation):
     # Beyond what any yaw scaling fixes: every rotor is clipped to its range.
     f = mix(np.array([40.0, 0.0, 0.0, 0.0]), a_inv, LO, HI)
     assert f == pytest.approx(HI), f"a 40 N thrust demand must clip every rotor to 5.5 N: {f}"
+
+
+def _mix_by_rotor(u, rows, lo, hi) -> list[float]:
+    """The mixer as a plain loop over the rotors (the form mix_list unrolls)."""
+    rest = [r[0] * u[0] + r[1] * u[1] + r[2] * u[2] for r in rows]
+    yaw = [r[3] * u[3] for r in rows]
+    f = [a + b for a, b in zip(rest, yaw, strict=True)]
+    if all(lo[j] <= f[j] <= hi[j] for j in range(4)):
+        return f
+    scale = 1.0
+    for j in range(4):
+        if yaw[j] > 0.0 and f[j] > hi[j]:
+            scale = min(scale, max(hi[j] - rest[j], 0.0) / yaw[j])
+        elif yaw[j] < 0.0 and f[j] < lo[j]:
+            scale = min(scale, max(rest[j] - lo[j], 0.0) / -yaw[j])
+    return [min(max(rest[j] + scale * yaw[j], lo[j]), hi[j]) for j in range(4)]
+
+
+def test_mix_list_is_the_per_rotor_mixer_bitwise(allocation):
+    """The unrolled per-step mixer gives the loop's floats bit for bit: inside the range,
+    with yaw given up, every rotor clipped, and a NaN demand (which takes the clipping path)."""
+    _, a_inv = allocation
+    rows, lo, hi = a_inv.tolist(), LO.tolist(), HI.tolist()
+    rng = np.random.default_rng(1)
+    nan = float("nan")
+    demands = [
+        [HOVER_TOTAL, 0.0, 0.0, 0.0],
+        [40.0, 0.0, 0.0, 0.0],
+        [HOVER_TOTAL, 0.05, -0.03, 0.5],
+        [-1.0, 0.0, 0.0, -0.5],
+        [nan, 0.0, 0.0, 0.0],
+        [HOVER_TOTAL, 0.0, 0.0, nan],
+    ]
+    demands += (np.array([HOVER_TOTAL, 0, 0, 0]) + rng.normal(size=(300, 4)) * [8.0, 0.3, 0.3, 0.2]).tolist()
+    saturated = 0
+    for u in demands:
+        got, want = mix_list(u, rows, lo, hi), _mix_by_rotor(u, rows, lo, hi)
+        assert type(got) is list and all(type(v) is float for v in got), got
+        assert np.array_equal(np.array(got).view(np.int64), np.array(want).view(np.int64)), f"mix_list({u})"
+        assert np.array_equal(mix(u, a_inv, LO, HI), np.array(got), equal_nan=True)
+        free = _mix_by_rotor(u, rows, [-np.inf] * 4, [np.inf] * 4)  # A⁻¹·U
+        saturated += not all(lo[j] <= free[j] <= hi[j] for j in range(4))
+    assert saturated > 50, "the random demands must reach the saturation branch"
+
+
+@pytest.mark.parametrize("param", [False, True])
+def test_sliding_loop_step_is_the_per_channel_formula_bitwise(param):
+    """The sliding loop's per-sample law (three channels unrolled, H and Θ̂ read from the
+    tables' flat views) is u_c = Θ̂_c(k)·Y_c + (β·L_c + β·Γ_c·Y_c²)·s_c + H_c(k) per channel,
+    bit for bit, with s and Y recorded for the update."""
+    rng = np.random.default_rng(2)
+    n = 40
+    gamma = np.array([0.4, 0.2, 0.1]) if param else np.zeros(3)
+    loop = _SlidingILC(n, np.array([1.1, 0.9, 1.3]), 0.7, np.array([2.0, 3.0, 0.5]), gamma, 10.0, 5.0)
+    loop.h, loop.theta = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    loop._rows()
+    bl = (0.7 * np.array([2.0, 3.0, 0.5])).tolist()
+    bg = (0.7 * np.array([0.4, 0.2, 0.1])).tolist()
+    for k in range(n):
+        s, y = rng.normal(size=3).tolist(), rng.normal(size=3).tolist()
+        h, th = loop.h[k].tolist(), loop.theta[k].tolist()
+        if param:
+            want = [th[c] * y[c] + (bl[c] + bg[c] * y[c] * y[c]) * s[c] + h[c] for c in range(3)]
+        else:
+            want = [th[c] * y[c] + bl[c] * s[c] + h[c] for c in range(3)]
+        got = loop.control(k, s, y)
+        assert np.array_equal(np.array(got).view(np.int64), np.array(want).view(np.int64)), k
+        assert loop._s_rows[k] is s and loop._y_rows[k] is y
 
 
 @pytest.mark.parametrize("axis,index", [("roll", 1), ("pitch", 2), ("yaw", 3)])
