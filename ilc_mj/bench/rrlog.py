@@ -30,7 +30,8 @@ one chunk (:class:`TaskLogger`):
                                       of one entity, their style in the first row
 ``error/<u>``, ``input/<u>``          the last trial's e and ± every tolerance; u. A run
                                       that diverged or ended diverging is hidden there
-                                      (``visible_series``), not left out
+                                      (``visible_series``; its legend entry shows it),
+                                      not left out
 ``scene/trials``                      each controller's last trial, its bodies in its
                                       colour (the best run opaque, the others
                                       translucent) and its tip path, and the world geoms
@@ -66,9 +67,10 @@ What a web viewer's load time grows with is the number of chunks (blueprint chun
 included: a view is two, a view property or a container one), whatever their size, so
 each entity is sent as one chunk where it can be (values and style together, shape types
 side by side), and the overview's tab is one grid with as few view properties as it can
-do with: a view per controller and run (the old per-run tabs, 7 582 chunks for the 238
-runs of a bench) loaded in 4 minutes here at load 5–7, a view per task and unit (948
-chunks) in 43–55 s (``benchmarks/view_recording.py``; README, "Viewing a recording").
+do with (a hidden legend or an x range is one chunk per plot): a view per controller and
+run (the old per-run tabs, 7 582 chunks for the 238 runs of a bench) loaded in 4 minutes
+here at load 5–7, a view per task and unit (818 chunks) in about 30 s
+(``benchmarks/view_recording.py``; README, "Viewing a recording").
 
 Trial colours are the same in plots and scene (:data:`TRIAL_COLOURS`), and so are a task's
 controller colours (:data:`CONTROLLER_COLOURS`). Series are sent with ``send_columns``
@@ -1870,8 +1872,8 @@ class TaskLogger:
     def log_series(self) -> None:
         """The last trial of every plotted run: tracking and error per output unit, input
         per input unit. A run that diverged or ended diverging is logged but hidden
-        (``visible_series``: its error would set the plots' scale; the view's selection
-        panel shows it, and so does its own recording)."""
+        (``visible_series``: its error would set the plots' scale; a click on its name in
+        the plot's legend shows it, and so does its own recording)."""
         runs = _plotted(self.runs)
         if not runs:
             return
@@ -2217,8 +2219,8 @@ def task_summary_markdown(
         which = ", ".join(f"{r.controller} ({r.status})" for r in hidden)
         lines += [
             "",
-            f"Hidden in the time plots (its error would set their scale; the plot's selection panel, "
-            f"Visible series, shows it, and so does its own recording): {which}.",
+            f"Hidden in the time plots (its error would set their scale; click its name in a plot's "
+            f"legend to show it; its own recording shows it too): {which}.",
         ]
     if scene_runs:
         shown = ", ".join(r.controller for r in scene_runs)
@@ -2250,10 +2252,11 @@ def overview_container(view: TaskView, name: str | None = None) -> rrb.Container
 
     def ts(tail: str, title: str) -> rrb.TimeSeriesView:
         # No x axis of its own: it fits the data, the task's horizon (see run_container).
-        # No legend: with a line per controller and channel it covered the plot (up to 14
-        # entries); a line's name shows on hover, its colour is its controller's (the
-        # convergence plot's legend and the summary name them).
-        return rrb.TimeSeriesView(origin=f"{p}/{tail}", name=title, plot_legend=rrb.PlotLegend(visible=False))
+        # The legend as it is: hiding it (a line per controller and channel, up to 14
+        # entries, covers part of the plot) is a view property, one blueprint chunk per
+        # plot: 130 in a bench, which made the overview load in 36-40 s against 25-30 s
+        # (back to back, load 4-5).
+        return rrb.TimeSeriesView(origin=f"{p}/{tail}", name=title)
 
     cells: list[Any] = []
     for u in view.outputs:
