@@ -6,7 +6,7 @@
       runs/<stem>.scene.npz   body poses of trials 1, 2 and last, for the 3D scene
       figures/*.png           per-task figures; per-run ones on demand (ilc_mj.bench.figures)
       recording.rrd           the rerun overview: a tab per task, its runs' last trials (ilc_mj.bench.rrlog)
-      recordings/<stem>.rrd   a run's own recording, on demand (ilc-mj report DIR --run TASK/CONTROLLER)
+      recordings/<stem>.rrd   a run's own recording, on demand (report DIR --run-recordings --run T/C)
       report.md               thesis tables with our numbers beside them (ilc_mj.bench.report)
       .lock                   while a bench writes it: its pid (DirectoryLock)
 
