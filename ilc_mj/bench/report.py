@@ -217,7 +217,6 @@ def build(
     *,
     figures: bool = True,
     run_figures: bool | Collection[str] = False,
-    quiet: bool = True,
 ) -> Path:
     """Writes ``directory/report.md`` (and its figures) from the saved results; returns its
     path. ``figures``: the per-task, thesis and matrix figures (redrawn every time).
