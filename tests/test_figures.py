@@ -68,6 +68,10 @@ def test_comparison_convergence_per_controller_log_scale_one_line_per_tolerance(
     assert [line.get_label() for line in e_lines] == ["pd, trial 3", "p, trial 2", "x, trial 2"]
     np.testing.assert_allclose(e_lines[0].get_ydata(), [0, 0.1, 0, 0.05, 0])
     np.testing.assert_allclose(e_lines[2].get_xdata(), pd.t)
+    # on a log scale from a hundredth of the smallest peak to twice the largest
+    peaks = [float(np.max(line.get_ydata())) for line in e_lines]
+    assert ax_e.get_yscale() == "log" and min(peaks) < max(peaks)
+    assert ax_e.get_ylim() == pytest.approx((min(peaks) / 100, max(peaks) * 2))
     assert ax_c.get_ylabel() == "max |e| [deg]" and ax_e.get_ylabel() == "|e(t)| [deg]"
     assert ax_e.get_xlabel() == "time [s]" and ax_c.get_xlabel() == "iteration"
     # one legend, the top one; the colours say the same below
@@ -97,6 +101,8 @@ def test_comparison_in_the_task_units_and_with_the_default_title():
     zero = figs.plot_comparison([_run([1.0, 0.0], angular=(False,), tolerance=None)])
     assert zero.axes[0].get_lines()[0].get_ydata()[-1] == 1e-12
     assert not [line for line in zero.axes[0].get_lines() if line.get_linestyle() == ":"]
+    # a last trial without error has no log scale to draw on: linear
+    assert np.max(zero.axes[1].get_lines()[0].get_ydata()) == 0 and zero.axes[1].get_yscale() == "linear"
 
 
 def test_run_figure_kinds_paths_and_removal(tmp_path):

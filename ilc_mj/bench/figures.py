@@ -283,12 +283,14 @@ def plot_signal_peaks(
 def plot_comparison(runs: Sequence[Run], path: str | Path | None = None, title: str = "") -> Figure:
     """Plots, for the controllers (variants) of one task: max |e| per iteration (log y, a
     line per run, each distinct tolerance dotted in the colour of its first run) and
-    |e(t)| of each run's last trial (max over channels; no tolerance line, which would
-    squash a converged error to the axis), in the units of :func:`convergence_metric`."""
+    |e(t)| of each run's last trial (max over channels; log y from a hundredth of the
+    smallest run's peak, so that a converged run's error reads beside a baseline's 1000×
+    larger one; no tolerance line), in the units of :func:`convergence_metric`."""
     fig = _new_figure(2, row_height=3.0)
     ax_c, ax_e = fig.subplots(2, 1)
     tolerances: dict[float, str] = {}
     units: set[str] = set()
+    peaks: list[float] = []  # each last trial's largest |e(t)|
     for j, run in enumerate(runs):
         colour = VARIANT_COLOURS[j % len(VARIANT_COLOURS)]
         # past the palette's colours, the same colours dashed (dotted: the tolerances)
@@ -314,6 +316,7 @@ def plot_comparison(runs: Sequence[Run], path: str | Path | None = None, title: 
             abs_e = np.max(np.abs(run.e[-1]), axis=1) * scale
             last = f"{run.controller}, trial {run.iterations}"
             ax_e.plot(run.t, abs_e, lw=0.9, color=colour, ls=style, label=last)
+            peaks.append(float(np.max(abs_e, initial=0.0)))
     unit = " / ".join(sorted(units))
     for tol, colour in tolerances.items():
         ax_c.axhline(tol, color=colour, ls=":", lw=1.0, label=f"tolerance {tol:.3g} {unit}")
@@ -324,7 +327,12 @@ def plot_comparison(runs: Sequence[Run], path: str | Path | None = None, title: 
     # few ticks on the time axes, as on the per-run figures (their labels' layout is most
     # of a figure's drawing time)
     ax_e.xaxis.set_major_locator(MaxNLocator(TICKS, steps=STEPS))
-    ax_e.yaxis.set_major_locator(MaxNLocator(TICKS, steps=STEPS))
+    positive = [p for p in peaks if np.isfinite(p) and p > 0]
+    if positive:  # zeros (e(0) = 0, a sign change) clipped to the axis' bottom
+        ax_e.set_yscale("log", nonpositive="clip")
+        ax_e.set_ylim(min(positive) / 100.0, max(positive) * 2.0)
+    else:
+        ax_e.yaxis.set_major_locator(MaxNLocator(TICKS, steps=STEPS))
     for ax in (ax_c, ax_e):
         ax.grid(True, which="both", alpha=0.3)
     ax_c.xaxis.set_major_locator(MaxNLocator(TICKS + 4, integer=True))
