@@ -150,4 +150,4 @@ def test_report_lists_unfinished_jobs(results, tmp_path):
 
 def test_tables_sort_by_thesis_number():
     names = ["Table 4.1", report.OTHER, "Figs 3.19–3.23", "Table 3.2"]
-    assert sorted(names, key=report._table_key) == ["Table 3.2", "Figs 3.19–3.23", "Table 4.1", report.OTHER]
+    assert sorted(names, key=report.table_key) == ["Table 3.2", "Figs 3.19–3.23", "Table 4.1", report.OTHER]

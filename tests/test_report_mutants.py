@@ -209,13 +209,13 @@ def test_slug(text, expected):
 
 
 def test_table_keys_sort_by_the_first_number_and_other_runs_last():
-    assert report._table_key(report.OTHER) == (1, ())
-    assert report._table_key("Table 3.2") == (0, (3, 2), "Table 3.2")
-    assert report._table_key("Table 4") == (0, (4,), "Table 4")
-    assert report._table_key("Figs 3.19–3.23") == (0, (3, 19), "Figs 3.19–3.23")
-    assert report._table_key("Variants") == (0, (999,), "Variants")
+    assert layout.table_key(report.OTHER) == (1, ())
+    assert layout.table_key("Table 3.2") == (0, (3, 2), "Table 3.2")
+    assert layout.table_key("Table 4") == (0, (4,), "Table 4")
+    assert layout.table_key("Figs 3.19–3.23") == (0, (3, 19), "Figs 3.19–3.23")
+    assert layout.table_key("Variants") == (0, (999,), "Variants")
     names = ["Variants", report.OTHER, "Table 4.1", "Table 3.10", "Table 3.2"]
-    assert sorted(names, key=report._table_key) == [
+    assert sorted(names, key=layout.table_key) == [
         "Table 3.2",
         "Table 3.10",
         "Table 4.1",
@@ -1392,3 +1392,16 @@ def test_bench_report_without_figures_draws_none_and_asks_for_them_as_told(tmp_p
         png.unlink()
     report.build(directory, run_figures=False)
     assert [c for c in drawn if c[0] == "run_figures"] == []
+
+
+def test_report_order_tables_by_number_then_other_runs_then_condition_sets():
+    entries = [
+        {"stem": "v", "table": "Variants"},
+        {"stem": "o", "table": None},
+        {"stem": "r", "table": "Table 3.2", "condition": "noise"},
+        {"stem": "t41", "table": "Table 4.1"},
+        {"stem": "t32", "table": "Table 3.2"},
+        {"stem": "t32b", "table": "Table 3.2"},
+    ]
+    ordered = sorted(entries, key=layout.report_order)  # stable within a table
+    assert [e["stem"] for e in ordered] == ["t32", "t32b", "t41", "v", "o", "r"]

@@ -614,9 +614,12 @@ def test_overview_summary_tables_the_controllers_and_names_the_run_command(overv
 
 def test_report_run_recordings_writes_a_run_s_own_recording(tmp_path, capsys):
     out = tmp_path / "cmp"
-    args = ["compare", TASK, "--controllers", "pd,adaptive", "-k", "2", "--set", "horizon_steps=200"]
+    args = ["compare", TASK, "--controllers", "qpd,pd,adaptive", "-k", "2", "--set", "horizon_steps=200"]
     assert main([*args, "--out", str(out), "--jobs", "1"]) == 0, capsys.readouterr().err
-    assert [type(v) for v in rrlog.recording_views(out / "recording.rrd")] == [rrlog.TaskView]
+    overview = rrlog.recording_views(out / "recording.rrd")
+    assert [type(v) for v in overview] == [rrlog.TaskView]
+    # in the report's order: Table 3.2's laws before the variants, whatever the order asked
+    assert overview[0].controllers == ("pd", "adaptive", "qpd")
     capsys.readouterr()
     assert main(["report", str(out), "--run-recordings", "--run", f"{TASK}/pd"]) == 0
     rrd = out / "recordings" / "srv02_rigid_sine__pd.rrd"

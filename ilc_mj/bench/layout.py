@@ -22,6 +22,7 @@ import datetime as _dt
 import difflib
 import json
 import os
+import re
 import socket
 import zipfile
 from collections.abc import Sequence
@@ -39,6 +40,7 @@ RUNS = "runs"
 FIGURES = "figures"
 RECORDING = "recording.rrd"
 RECORDINGS = "recordings"  # a run's own recording, written on demand (write_run_recordings)
+OTHER = "Other runs"  # the report table of the jobs whose task file names none
 REPORT = "report.md"
 #: the lock file of the bench writing a results directory (:class:`DirectoryLock`)
 LOCK = ".lock"
@@ -265,6 +267,22 @@ def select_runs(summary: dict[str, Any], names: Sequence[str], option: str = "--
     return [e for e in entries if e["stem"] in chosen]
 
 
+def table_key(name: str) -> tuple:
+    """Sorts thesis tables by their first number (Table 3.2 < Figs 3.19 < Table 4.1),
+    tables without one after them, :data:`OTHER` last: the report's order."""
+    if name == OTHER:
+        return (1, ())
+    m = re.search(r"(\d+)(?:\.(\d+))?", name)
+    nums = tuple(int(g) for g in m.groups() if g is not None) if m else (999,)
+    return (0, nums, name)
+
+
+def report_order(entry: dict[str, Any]) -> tuple:
+    """Where the report shows a job: its table (:func:`table_key`; none: :data:`OTHER`),
+    the runs under condition sets (its Robustness section) after every table."""
+    return (bool(entry.get("condition")), table_key(entry.get("table") or OTHER))
+
+
 def labelled(entry: dict[str, Any], run: Run) -> Run:
     """Returns the run as a recording shows it: under a condition set (the job's
     ``condition``) its task reads ``<task> [<condition>]``, so that the runs of one task
@@ -280,7 +298,9 @@ def write_recording(
     per task, its controllers' last trials side by side: ``rrlog.write_overview``):
     ``directory/recording.rrd`` by default, or ``spawn=True`` / ``connect=ADDR``."""
     summary = summary or read_summary(directory)
-    finished = finished_runs(directory, summary)
+    # in the report's order (stable): the overview opens on the first thesis table's task,
+    # and a task's controllers sit in the order its tables list them
+    finished = sorted(finished_runs(directory, summary), key=lambda found: report_order(found[0]))
     runs = [(labelled(entry, run), scene) for entry, run, scene in finished]
     if not runs:
         return None

@@ -42,12 +42,11 @@ import numpy as np
 from ilc_mj.bench import figures as figs
 from ilc_mj.bench import matrix as mx
 from ilc_mj.bench import sweep as sw
-from ilc_mj.bench.layout import FIGURES, FINISHED, REPORT, finished_runs, read_summary
+from ilc_mj.bench.layout import FIGURES, FINISHED, OTHER, REPORT, finished_runs, read_summary, table_key
 from ilc_mj.plants.srv02_flex import TIP_SIGNAL
 from ilc_mj.run import metrics
 from ilc_mj.run.results import Run, atomic_write
 
-OTHER = "Other runs"
 #: the table of the literature's ILC variants (ilc_mj/control/policies/variants.py)
 VARIANTS = "Variants"
 #: what the per-run figures show (the report's line saying how to draw them)
@@ -81,15 +80,6 @@ FLEX_FIGURES = (
     ThesisFigure("3.22", FLEX_WITHOUT, "tracking", "θ_d and θ, without the inverse"),
     ThesisFigure("3.23", FLEX_WITHOUT, "error", "tracking error e, without the inverse"),
 )
-
-
-def _table_key(name: str) -> tuple:
-    """Sorts thesis tables by their first number (Table 3.2 < Figs 3.19 < Table 4.1)."""
-    if name == OTHER:
-        return (1, ())
-    m = re.search(r"(\d+)(?:\.(\d+))?", name)
-    nums = tuple(int(g) for g in m.groups() if g is not None) if m else (999,)
-    return (0, nums, name)
 
 
 def slug(text: str) -> str:
@@ -267,7 +257,7 @@ def build(
         plain = [e for e in entries if not e.get("condition")]  # condition runs: Robustness
         for e in plain:
             groups.setdefault(e.get("table") or OTHER, []).append((e, loaded.get(e["stem"], (None, None))[0]))
-        for name in sorted(groups, key=_table_key):
+        for name in sorted(groups, key=table_key):
             group = groups[name]
             if name == VARIANTS:  # its own section: every variant beside the thesis' laws
                 lines += variants_section(group, plain, loaded, directory, fig_dir if figures else None)
