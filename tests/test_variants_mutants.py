@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import re
-import time
 
 import numpy as np
 import pytest
@@ -478,18 +477,21 @@ def test_constrained_with_two_outputs_and_a_q_matrix(kind):
 
 
 @pytest.mark.parametrize("kind", ["dense", "state-space"])
-def test_constrained_free_optimum_inside_the_bounds_skips_osqp(kind):
+def test_constrained_free_optimum_inside_the_bounds_skips_osqp(kind, monkeypatch):
     # G2, Q = R = S = 1, u = [1, 0], e = [1, 1]: the free optimum [13, 3]/11 (above) is inside
     # [−2, 2] and its change 10/11 within a rate of 1: it is the answer, OSQP never set up.
     qp = v.ConstrainedQP(_both(kind), 2, 1.0, 1.0, 1.0, u_min=-2.0, u_max=2.0, rate=1.0)
-    before = time.perf_counter()
+    # a clock of our own, 0.25 s a reading: the free step's solve_time is its two readings'
+    # difference (no real clock read, so nothing here depends on the machine's speed)
+    ticks = iter(np.arange(1, 100) * 0.25 + 10.0)
+    monkeypatch.setattr(v.time, "perf_counter", lambda: float(next(ticks)))
     out = qp.solve(col(1, 0), col(1, 1), 1)
-    elapsed = time.perf_counter() - before
+    monkeypatch.undo()
     np.testing.assert_allclose(out, col(13 / 11, 3 / 11), rtol=0, atol=1e-14)
     assert qp._solver is None
     assert qp.info.iter == 0 and qp.info.status == "free optimum feasible"
     assert qp.info.status_polish is None and qp.info.status_val is None
-    assert 0.0 <= qp.info.solve_time <= elapsed  # the seconds of the free step, inside the call
+    assert qp.info.solve_time == 0.25  # the seconds of the free step: end − start
     # it is the norm-optimal update: bitwise the Riccati one on a LinearSystem, the lifted
     # Cholesky one to round-off on the dense G
     free = v.norm_optimal_update(col(1, 0), col(1, 1), _both(kind), 1.0, 1.0, 1.0)
