@@ -1209,6 +1209,29 @@ PLOT_W, PLOT_H = 300.0, 150.0  # the convergence plot's box, in its own 2D units
 DOT_W = 1.5  # length of a max |e| dot's strip, same units (drawn 3 px thick: a dot)
 
 
+def _decades(values: np.ndarray) -> tuple[float, float]:
+    """The (top, bottom) decades, log10, of a log-scale plot of ``values`` (its finite
+    positive ones; 1 where there are none), at least one decade apart."""
+    vals = values[np.isfinite(values) & (values > 0)]
+    if vals.size == 0:
+        vals = np.array([1.0])
+    top, bot = np.ceil(np.log10(vals.max())), np.floor(np.log10(vals.min()))
+    if top - bot < 1:
+        bot = top - 1
+    return top, bot
+
+
+def _dashes(y: float) -> list[np.ndarray]:
+    """A dashed line across a convergence plot's box at height ``y``: short strips."""
+    dash = PLOT_W / 60
+    return [np.array([[x, y], [x + dash, y]]) for x in np.arange(0.0, PLOT_W, 2 * dash)]
+
+
+#: a max |e| dot of a convergence plot: a short thick strip around its point (a zero-length
+#: strip is not drawn), so that lines and dots are one archetype
+_DOT = np.array([[-DOT_W / 2, 0.0], [DOT_W / 2, 0.0]])
+
+
 def convergence_plot(run: Run, unit: str, chans: Sequence[int], scale: np.ndarray) -> list[Any]:
     """Returns the static 2D archetypes of a log-scale plot of max |e| (thick, dots) and
     RMS e (thin) against the iteration for output channels ``chans`` (display units), with
@@ -1223,12 +1246,7 @@ def convergence_plot(run: Run, unit: str, chans: Sequence[int], scale: np.ndarra
     rms = run.rms_error[:, chans] * scale[chans]
     tol = None if run.tolerance is None else float(run.tolerance * scale[chans[0]])
     vals = np.concatenate([mx.ravel(), rms.ravel(), [] if tol is None else [tol]])
-    vals = vals[np.isfinite(vals) & (vals > 0)]
-    if vals.size == 0:
-        vals = np.array([1.0])
-    top, bot = np.ceil(np.log10(vals.max())), np.floor(np.log10(vals.min()))
-    if top - bot < 1:
-        bot = top - 1
+    top, bot = _decades(vals)
 
     def xy(i, v) -> np.ndarray:
         x = np.asarray(i, float) * (PLOT_W / max(k - 1, 1))
@@ -1262,8 +1280,7 @@ def convergence_plot(run: Run, unit: str, chans: Sequence[int], scale: np.ndarra
         l_col.append(colours[j])
     if tol is not None:
         y = float(xy([0], [tol])[0, 1])
-        dash = PLOT_W / 60
-        dashes = [np.array([[x, y], [x + dash, y]]) for x in np.arange(0.0, PLOT_W, 2 * dash)]
+        dashes = _dashes(y)
         strips += dashes
         s_col += [_rgba(TOLERANCE_COLOUR)] * len(dashes)
         s_rad += [-1.0] * len(dashes)
@@ -1273,9 +1290,8 @@ def convergence_plot(run: Run, unit: str, chans: Sequence[int], scale: np.ndarra
     keep = [i for i, t in enumerate(text) if t]
     # max |e| dots: short thick strips (a zero-length strip is not drawn), so that lines,
     # dots and labels are two archetypes of one entity: one static chunk per plot.
-    dot = np.array([[-DOT_W / 2, 0.0], [DOT_W / 2, 0.0]])
     for j, c in enumerate(colours):
-        strips += [p + dot for p in xy(it, mx[:, j])]
+        strips += [p + _DOT for p in xy(it, mx[:, j])]
         s_col += [c] * k
         s_rad += [-3.0] * k
     return [
@@ -2095,12 +2111,7 @@ def task_convergence_plot(
     tols = _tolerances(runs, float(scale[chans[0]]))
     k = max((c.shape[0] for c in curves.values()), default=1)
     vals = np.concatenate([*curves.values(), tols])
-    vals = vals[np.isfinite(vals) & (vals > 0)]
-    if vals.size == 0:
-        vals = np.array([1.0])
-    top, bot = np.ceil(np.log10(vals.max())), np.floor(np.log10(vals.min()))
-    if top - bot < 1:
-        bot = top - 1
+    top, bot = _decades(vals)
 
     def xy(i, v) -> np.ndarray:
         x = np.asarray(i, float) * (PLOT_W / max(k - 1, 1))
@@ -2122,7 +2133,6 @@ def task_convergence_plot(
     rows = len(runs) + len(tols)
     row = min(OVERVIEW_PLOT_H / 5, (OVERVIEW_PLOT_H + 10.0) / max(rows - 1, 1))
     legend_x = PLOT_W + LEGEND_DX  # a label is centred on its point
-    dot = np.array([[-DOT_W / 2, 0.0], [DOT_W / 2, 0.0]])
     dots, d_col = [], []
     for j, r in enumerate(runs):
         c = _rgba(colours[r.controller])
@@ -2132,7 +2142,7 @@ def task_convergence_plot(
             strips.append(pts)
             s_col.append(c)
             s_rad.append(-1.5)
-            dots += [p + dot for p in pts]
+            dots += [p + _DOT for p in pts]
             d_col += [c] * len(pts)
         # the name alone (its last max |e| is in the summary): the labels keep their size
         # in pixels however small the view, and a grid cell is a third of the window wide
@@ -2141,8 +2151,7 @@ def task_convergence_plot(
         l_col.append(c)
     for i, tol in enumerate(tols):
         y = float(xy([0], [tol])[0, 1])
-        dash = PLOT_W / 60
-        dashes = [np.array([[x, y], [x + dash, y]]) for x in np.arange(0.0, PLOT_W, 2 * dash)]
+        dashes = _dashes(y)
         strips += dashes
         s_col += [_rgba(TOLERANCE_COLOUR)] * len(dashes)
         s_rad += [-1.0] * len(dashes)
